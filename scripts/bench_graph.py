@@ -3,9 +3,13 @@
 
 Usage: scripts/bench_graph.py [--duration 60] [--scenario sine] [--controller smcbndo] [--plant C1]
                               [--actuators thumb] [--executor events|single|both] [--seed 1]
-                              [--nice N] [--json] [--out FILE.json]
+                              [--nice N] [--rt auto|off|both] [--stress N] [--json]
+                              [--out FILE.json]
 
-Per run (``--executor both``: one run with each executor, back to back, and their ratios):
+Per run (``--executor both``: one run with each executor, back to back, and their ratios;
+``--rt both``: one run with the chain at real-time priority, ``PAM_RT_PRIORITY=auto`` of run.sh,
+and one at normal priority, ``off``; ``--stress N``: N busy-loop processes at normal priority run
+from before the graph starts to its end, the load test of issue 6, "the other core fully loaded"):
 
 * control period p50/p99/max [ms] from the ``controller_state`` header stamps over the scenario,
   and the number of gaps > 24 ms (three periods: the controller's stale limit);
@@ -15,6 +19,8 @@ Per run (``--executor both``: one run with each executor, back to back, and thei
   recorded (in the bag), by header stamp, from the recorder's first message of each publisher on;
 * tracking RMS in the graph against ``scripts/simulate --rate 125`` (hardware models) with the same
   tuning, plant, scenario and duration (``run.sh`` passes the simulator's defaults to the nodes);
+* the largest pressure command [Pa] and the number of commands with fault flags (vents) from the
+  bag: under load the graph must never break a limit;
 * CPU of the whole graph: the sum of utime + stime of every node process over the run (from the
   reference's start to the stop) / wall time, as % of one core, per node too.
 
@@ -61,19 +67,32 @@ def cpu_busy_ticks() -> tuple[int, int]:
     return sum(fields) - idle, sum(fields)
 
 
-def run_graph(args: argparse.Namespace, executor: str, workdir: Path) -> dict[str, Any]:
+def start_stress(n: int) -> list[subprocess.Popen]:
+    """``n`` processes that each keep one core busy (a pure-Python loop) until killed."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def stop_stress(procs: list[subprocess.Popen]) -> None:
+    for proc in procs:
+        proc.kill()
+        proc.wait()
+
+
+def run_graph(args: argparse.Namespace, executor: str, workdir: Path, rt: str = "auto",
+              name: str | None = None) -> dict[str, Any]:
     """One scripts/run.sh --json run; its JSON plus the machine's CPU use during the scenario."""
-    bag = workdir / f"run_{executor}" / "bag"
+    bag = workdir / f"run_{name or executor}" / "bag"
     cmd = [str(RUN_SH), "--duration", str(args.duration), "--scenario", args.scenario,
            "--controller", args.controller, "--plant", args.plant, "--actuators", args.actuators,
            "--bag", str(bag), "--json"]
     if args.seed is not None:
         cmd += ["--seed", str(args.seed)]
-    env = dict(os.environ, PAM_EXECUTOR=executor, MPLBACKEND="Agg")
+    env = dict(os.environ, PAM_EXECUTOR=executor, PAM_RT_PRIORITY=rt, MPLBACKEND="Agg")
     if args.nice is not None:
         env["PAM_NODE_NICE"] = str(args.nice)
     env.pop("ROS_DOMAIN_ID", None)  # run.sh claims a private domain
-    print(f"[bench] {' '.join(cmd[1:])} (PAM_EXECUTOR={executor})", file=sys.stderr, flush=True)
+    print(f"[bench] {' '.join(cmd[1:])} (PAM_EXECUTOR={executor}, PAM_RT_PRIORITY={rt}, "
+          f"{args.stress} stress processes)", file=sys.stderr, flush=True)
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     machine: dict[str, Any] = {"load_average_before": os.getloadavg()[0]}
     start = end = None
@@ -138,6 +157,8 @@ def figures(report: dict[str, Any], sim_rms: float | None) -> dict[str, Any]:
         "cpu_wall_s": run.get("cpu_wall_s"),
         "rate_hz": {name: c["timing"]["rate_hz"] for name, c in chains.items()},
         "commands_with_faults": {name: c["commands_with_faults"] for name, c in chains.items()},
+        "peak_command_pa": max(c["metrics"]["peak_pressure_pa"] for c in chains.values()),
+        "rt_priority": run.get("rt_priority"),
         "machine": report.get("machine"),
         "executor": run.get("executor"),
         "bag": report.get("bag"),
@@ -173,6 +194,9 @@ def table(results: dict[str, dict[str, Any]]) -> str:
         ("messages lost", "messages_lost", "0"),
         ("RMS graph / simulate", "rms_ratio", "<= 1.5"),
         ("graph CPU [% of 1 core]", "cpu_percent_of_one_core", "< 100"),
+        ("peak command [kPa]", "peak_command_kpa", None),
+        ("commands with fault flags", "faulted_commands", None),
+        ("SCHED_FIFO priority", "rt_priority", None),
     ]
     width = max(24, *(len(n) + 10 for n in names))
     head = f"{'':26s}{'target':>9s}" + "".join(f"{n:>{width}s}" for n in names)
@@ -180,7 +204,11 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     for label, key, target in rows:
         cells = ""
         for n in names:
-            v = results[n][key]
+            v = results[n].get(key)
+            if key == "peak_command_kpa":
+                v = results[n]["peak_command_pa"] / 1e3
+            elif key == "faulted_commands":
+                v = sum(results[n]["commands_with_faults"].values())
             mark = f" {verdict(key, v)}" if key in TARGETS else ""
             cells += f"{_fmt(v) + mark:>{width}s}"
         lines.append(f"{label:26s}{(target or ''):>9s}{cells}")
@@ -223,29 +251,41 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1, help="sensor noise seeds (default 1)")
     p.add_argument("--nice", type=int, metavar="N",
                    help="run the nodes at nice N (PAM_NODE_NICE; < 0 needs CAP_SYS_NICE)")
+    p.add_argument("--rt", choices=("auto", "off", "both"), default="auto",
+                   help="PAM_RT_PRIORITY of run.sh (real-time chain); both: one run each")
+    p.add_argument("--stress", type=int, default=0, metavar="N",
+                   help="N busy-loop processes during the runs (load test; default 0)")
     p.add_argument("--json", action="store_true", help="print the JSON document instead")
     p.add_argument("--out", metavar="FILE", help="also write the JSON document here")
     args = p.parse_args(argv)
     if not (math.isfinite(args.duration) and args.duration >= 2.0):
         p.error("--duration: must be >= 2 s")
+    if args.stress < 0:
+        p.error("--stress: must be >= 0")
     executors = ["single", "events"] if args.executor == "both" else [args.executor]
+    rts = ["off", "auto"] if args.rt == "both" else [args.rt]
+    configs = [(e, r, e if len(rts) == 1 else f"{e}_rt_{r}") for e in executors for r in rts]
     sim = simulate_rms(args)
     results: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
         workdir = Path(os.environ.get("PAM_BENCH_DIR") or tmp)
-        for executor in executors:
+        for executor, rt, name in configs:
+            stress = start_stress(args.stress)
             try:
-                report = run_graph(args, executor, workdir)
+                report = run_graph(args, executor, workdir, rt, name)
             except (RuntimeError, ValueError) as exc:
                 print(f"[bench] run failed: {exc}", file=sys.stderr)
                 return 1
-            results[executor] = figures(report, sim)
+            finally:
+                stop_stress(stress)
+            results[name] = figures(report, sim)
             time.sleep(2.0)  # let the machine settle between runs
     doc = {"command": " ".join(["scripts/bench_graph.py", *(argv or sys.argv[1:])]),
            "settings": {k: getattr(args, k) for k in ("duration", "scenario", "controller",
-                                                      "plant", "actuators", "seed", "nice")},
+                                                      "plant", "actuators", "seed", "nice",
+                                                      "rt", "stress")},
            "targets": {k: list(v) for k, v in TARGETS.items()}, "results": results}
-    if len(results) == 2:
+    if set(results) == {"single", "events"}:
         a, b = results["single"], results["events"]
         doc["ratios_events_over_single"] = {
             k: (b[k] / a[k]) if a[k] and b[k] is not None else None

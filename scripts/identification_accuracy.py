@@ -3,7 +3,7 @@
 
     python scripts/identification_accuracy.py [--plants 5] [--unstable 2] [--seed 2025]
         [--noise-seed 11] [--quick] [--coulomb-layer MPS] [--out-dir DIR] [--json FILE]
-        [--no-round-trip]
+        [--no-round-trip] [--round-trip-seeds 5] [--population 100]
 
 1. Plants: coefficients drawn uniformly within +-20 % of the nominal set (the paper's section
    6.1 rule, ``pam_model.coefficients.perturbed_batch``), one at a time from
@@ -18,7 +18,12 @@
    (``pam_model.identification.fit.fit_bag``, as ``scripts/fit``).
 3. Round trip (stable plants): SMCBNDO tracks the paper's sine (eq. 45) on the plant in the
    hardware-mode simulator (``pam_controller.sim``, ``config/sim_defaults_hardware.yaml``,
-   125 Hz), once with the nominal coefficients as its model, once with the fitted ones.
+   125 Hz, with its command delay and one-tick-old d_hat, as ``scripts/simulate`` runs it), with
+   the nominal, the fitted and the true coefficients as its model, and the true ones with the
+   nominal F1 (the diagnostic: F1 / M is the plant's gain b at x = 0, and the tuning's tracking
+   error depends on the loop gain b / b_hat; docs/IDENTIFICATION.md, "Round trip"); mean and
+   spread over ``--round-trip-seeds`` sensor-noise seeds. ``--population N``: nominal vs true
+   model on the first N stable draws (no identification), grouped by F1 / F1_nominal.
 
 Targets: F0, F1 within 2 %; K01, K11, K02, K12 within 5 %; the break within 5 kPa; B0i, B1i, B0d,
 B1d within 25 %. Exit code 0 if every stable plant meets them, else 1 (the round trip is reported
@@ -37,7 +42,13 @@ from pathlib import Path
 
 import numpy as np
 
-from pam_model.coefficients import FIELDS, NOMINAL, CoefficientBatch, perturbed_batch
+from pam_model.coefficients import (
+    FIELDS,
+    NOMINAL,
+    CoefficientBatch,
+    PlantCoefficients,
+    perturbed_batch,
+)
 from pam_model.identification import offline
 from pam_model.identification.fit import fit_bag
 from pam_model.identification.fit_cli import relative_errors
@@ -62,29 +73,69 @@ def draw_plants(seed: int, n_stable: int, n_unstable: int):
     return stable, unstable, unstable[:n_unstable]
 
 
-def round_trip(plants, fitted):
-    """RMS sine-tracking error [m] of SMCBNDO with the nominal, the fitted and the true
-    coefficients as its model."""
+def _tracking(plants: CoefficientBatch, models: CoefficientBatch, seeds) -> np.ndarray:
+    """RMS sine-tracking error [m], (len(seeds), N): SMCBNDO with ``models`` (one per plant) as its
+    model on ``plants``, as ``scripts/simulate --scenario sine --controller smcbndo --rate 125``
+    runs it in hardware mode (``config/sim_defaults_hardware.yaml``: EPV, sensors, command delay,
+    d_hat one tick old), once per sensor-noise seed."""
     from pam_controller.nominal import NominalModel
     from pam_controller.sim import closed_loop, defaults, scenarios
 
-    sim = defaults.load_defaults(defaults.HARDWARE_DEFAULTS)
+    sim = defaults.load_defaults(defaults.HARDWARE_DEFAULTS).at_rate(125.0)
     spec = sim.controller_spec("smcbndo", "sine")
     reference = scenarios.make_scenario("sine", None, "nominal")
-    duration = scenarios.DEFAULT_DURATION_S["sine"]
+    nominal = NominalModel(coefficients=models, mass_kg=spec.nominal.mass_kg,
+                           k_model=spec.nominal.k_model, tie_rule=spec.nominal.tie_rule)
+    spec = dataclasses.replace(spec, nominal=nominal)
+    out = []
+    for seed in seeds:
+        result = closed_loop.simulate(reference, plants, spec, controller_rate_hz=125.0,
+                                      duration_s=scenarios.DEFAULT_DURATION_S["sine"],
+                                      hardware=sim.hardware, mass_kg=sim.mass_kg,
+                                      plant_rate_hz=sim.plant_rate_hz,
+                                      plant_substeps=sim.plant_substeps,
+                                      command_delay_s=sim.command_delay_s,
+                                      disturbance_delay_ticks=sim.disturbance_delay_ticks,
+                                      seed=seed, record="none")
+        out.append(np.asarray(result.metrics.values["rms_error_m"], dtype=float))
+    return np.array(out)
+
+
+def _with_nominal_f1(c: PlantCoefficients) -> PlantCoefficients:
+    """The true set with the nominal F1: the diagnostic of the round trip (docs, "Round trip")."""
+    return dataclasses.replace(c, F1=NOMINAL.F1)
+
+
+def round_trip(plants, fitted, seeds) -> dict[str, np.ndarray]:
+    """RMS sine-tracking error [m], (len(seeds), N) per model: the nominal, the fitted and the true
+    coefficients, and the true ones with the nominal F1 (the gain b = F1/M at x = 0)."""
     batch = CoefficientBatch.stack(plants)
-    out = {}
-    for name, model in (("nominal", NOMINAL), ("fitted", CoefficientBatch.stack(fitted)),
-                        ("true", batch)):
-        nominal = NominalModel(coefficients=model, mass_kg=spec.nominal.mass_kg,
-                               k_model=spec.nominal.k_model, tie_rule=spec.nominal.tie_rule)
-        s = dataclasses.replace(spec, nominal=nominal)
-        result = closed_loop.simulate(reference, batch, s, controller_rate_hz=125.0,
-                                      duration_s=duration, hardware=sim.hardware,
-                                      mass_kg=sim.mass_kg, plant_rate_hz=sim.plant_rate_hz,
-                                      plant_substeps=sim.plant_substeps, seed=0, record="none")
-        out[name] = [result.metrics.values["rms_error_m"][i] for i in range(batch.size)]
-    return out
+    models = {"nominal": CoefficientBatch.repeat(NOMINAL, batch.size),
+              "fitted": CoefficientBatch.stack(fitted), "true": batch,
+              "true_nominal_f1": CoefficientBatch.stack([_with_nominal_f1(c) for c in plants])}
+    return {name: _tracking(batch, m, seeds) for name, m in models.items()}
+
+
+def population(seed: int, n: int) -> str:
+    """Nominal vs true model as SMCBNDO's model on the first ``n`` stable draws (seed 0), grouped by
+    F1 / F1_nominal (the ratio of the plant's gain b to the nominal model's at x = 0)."""
+    stable, _, _ = draw_plants(seed, n, 0)
+    plants = [c for _, c, _ in stable]
+    batch = CoefficientBatch.stack(plants)
+    nom = _tracking(batch, CoefficientBatch.repeat(NOMINAL, n), [0])[0]
+    true = _tracking(batch, batch, [0])[0]
+    ratio = np.array([c.F1 for c in plants]) / NOMINAL.F1
+    wins = true <= nom * 1.001
+    lines = [f"{n} stable draws (seed {seed}): the true coefficients track at least as well as the "
+             f"nominal ones on {int(wins.sum())}; median true/nominal {np.median(true / nom):.2f}",
+             "", "| F1 / F1 nominal | plants | true <= nominal | median true/nominal |",
+             "|---|---|---|---|"]
+    for lo, hi in ((0.8, 0.9), (0.9, 1.0), (1.0, 1.1), (1.1, 1.2)):  # +-20 %: 0.8-1.2
+        m = (ratio >= lo) & ((ratio < hi) | (hi == 1.2))
+        if m.any():
+            lines.append(f"| {lo:.1f}-{hi:.1f} | {int(m.sum())} | {int(wins[m].sum())} | "
+                         f"{np.median(true[m] / nom[m]):.2f} |")
+    return "\n".join(lines)
 
 
 def _fmt_error(name: str, e: float) -> str:
@@ -123,6 +174,10 @@ def main() -> int:
     p.add_argument("--out-dir", help="keep the bags and YAML files here (default: a temp dir)")
     p.add_argument("--json", help="also write the results as JSON")
     p.add_argument("--no-round-trip", action="store_true")
+    p.add_argument("--round-trip-seeds", type=int, default=5,
+                   help="sensor-noise seeds 0..N-1 of the round trip's simulations (mean, spread)")
+    p.add_argument("--population", type=int, default=100, metavar="N",
+                   help="also compare nominal and true models on the first N stable draws (0: no)")
     args = p.parse_args()
 
     t0 = time.perf_counter()
@@ -175,15 +230,26 @@ def main() -> int:
     trip = None
     if not args.no_round_trip:
         n = len(stable_rows)
-        trip = round_trip([c for _, c, _ in stable], fitted[:n])
-        print("\nRound trip, SMCBNDO on the sine (hardware mode, 125 Hz), RMS error [mm] with "
-              "each set as the controller's model:\n")
-        print("| plant | nominal | fitted | true | fitted <= nominal |")
-        print("|---|---|---|---|---|")
-        for r, a, b, c in zip(stable_rows, trip["nominal"], trip["fitted"], trip["true"],
-                              strict=True):
-            print(f"| draw {r['draw']} | {1e3 * a:.3f} | {1e3 * b:.3f} | {1e3 * c:.3f} | "
-                  f"{'yes' if b <= a * 1.001 else 'no'} |")
+        seeds = list(range(args.round_trip_seeds))
+        arrays = round_trip([c for _, c, _ in stable], fitted[:n], seeds)
+        trip = {k: v.tolist() for k, v in arrays.items()}
+        mean = {k: v.mean(axis=0) for k, v in arrays.items()}
+        print(f"\nRound trip, SMCBNDO on the sine (hardware mode with the command delay, 125 Hz), "
+              f"RMS error [mm] with each set as the controller's model, mean (min-max) over noise "
+              f"seeds {seeds[0]}-{seeds[-1]}:\n")
+        print("| plant | F1 / F1 nominal | nominal | fitted | true | true with nominal F1 | "
+              "fitted <= nominal |")
+        print("|---|---|---|---|---|---|---|")
+        for j, (r, (_, c, _)) in enumerate(zip(stable_rows, stable, strict=True)):
+            cells = [f"{1e3 * mean[k][j]:.3f} ({1e3 * arrays[k][:, j].min():.3f}-"
+                     f"{1e3 * arrays[k][:, j].max():.3f})"
+                     for k in ("nominal", "fitted", "true", "true_nominal_f1")]
+            ok_trip = mean["fitted"][j] <= mean["nominal"][j] * 1.001
+            print(f"| draw {r['draw']} | {c.F1 / NOMINAL.F1:.3f} | " + " | ".join(cells)
+                  + f" | {'yes' if ok_trip else '**no**'} |")
+        if args.population:
+            print("\nNominal vs true model, sine RMS error, seed 0:\n")
+            print(population(args.seed, args.population))
     print(f"\n[accuracy] {'PASS' if ok else 'FAIL'} in {time.perf_counter() - t0:.0f} s",
           file=sys.stderr)
     if args.json:

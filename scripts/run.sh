@@ -4,7 +4,8 @@
 #
 # Usage: scripts/run.sh [--duration S] [--scenario step|sine|exercise] [--controller smc|smcbndo|pid]
 #                       [--plant nominal|C1|C2|C3|FILE.yaml] [--actuators thumb[,fingers]]
-#                       [--bag DIR] [--seed N] [--param NODE:NAME:=VALUE ...] [--json]
+#                       [--bag DIR] [--seed N] [--param NODE:NAME:=VALUE ...] [--faults PLAN.yaml]
+#                       [--json]
 #
 #   Default: SMCBNDO tracking the paper's sine (eq. 45, 15 mm) on plant C1 for 20 s, actuator thumb.
 #   --duration S     scenario time [s], >= 2 (the metrics use t >= 1 s and the last 2 s); default 20
@@ -15,9 +16,13 @@
 #   --bag DIR        bag directory to create (must not exist); default runs/<timestamp>/bag
 #   --seed N         sensor noise seeds (LVDT, pressure sensor); default: random (in the node logs)
 #   --param NODE:NAME:=VALUE  one more '-p NAME:=VALUE' for NODE (plant, epv, lvdt, pressure_sensor,
-#                    observer, controller, reference, recorder) of every chain, after the others;
+#                    observer, safety, controller, reference, recorder) of every chain, after the others;
 #                    repeatable. E.g. --param controller:smc.pressure_loop_gain:=0.0 (the graph then
 #                    no longer runs what scripts/simulate simulates)
+#   --faults PLAN.yaml  inject the fault plan's timed actions (set a fault switch, e-stop, re-arm,
+#                    kill a node; pam_controller/fault_plan.py, docs/SAFETY.md) into the running
+#                    graph, each marked on experiment/marker in the bag; checked before anything
+#                    starts (exit 2 if bad). A node the plan kills is reported, not an error.
 #   --json           print one JSON document on stdout (logs stay on stderr)
 #   -h, --help       this text
 #
@@ -28,7 +33,9 @@
 # with its params file from share/<pkg>/config and '-p name:=value' overrides that make the graph
 # run what 'scripts/simulate --rate 125' simulates (pam_controller/tools/run_graph.py plan):
 #   /recorder                     first, records /<actuator>/* and /diagnostics to the bag
-#   /<actuator>/plant epv lvdt pressure_sensor [observer, smcbndo only] controller
+#   /<actuator>/plant epv lvdt pressure_sensor [observer, smcbndo only] safety controller
+#                                 (safety: the supervisor; the start-up probe arms every chain once
+#                                 the reference nodes are up: the run is the deliberate arming)
 #   /<actuator>/reference         last, once the chain is up (its scenario starts 3 s later)
 # The run's clock starts when the graph is up (a measurement went through every chain and the
 # recorder subscribes to every topic), so start-up does not eat the run. At the end every node gets
@@ -42,6 +49,13 @@
 #   files), logs/published/ (what each node published, to count messages lost).
 # Environment: PAM_EXECUTOR=events|single (default events, pam_graph/node_main.py); PAM_NODE_NICE=N
 #   runs every node at nice N (e.g. -10, if allowed: the 125 Hz chain before background work).
+#   PAM_RT_PRIORITY=off|auto|1..98 (default off; experimental, see docs/BENCHMARKS.md): the executor threads of the chain nodes (not the
+#   recorder; not the middleware's threads: pam_graph/node_main.py says why) run under the
+#   real-time policy SCHED_FIFO at this priority (auto: 10 where the kernel allows it, i.e. root or
+#   CAP_SYS_NICE / an rtprio limit; otherwise off, and said so). They sleep between events, so they
+#   only pre-empt other work while they have a sample to process. Why: on a 2-core machine with
+#   other work, the scheduler otherwise delays a node by tens of ms now and then, longer than the
+#   24 ms the controller's watchdog tolerates (docs/BENCHMARKS.md, load test).
 # Exit codes: 0 ok; 1 a node failed, did not stop cleanly, or the report failed; 2 bad usage;
 #   130 interrupted (the nodes are still stopped cleanly and the bag is closed).
 set -euo pipefail
@@ -59,7 +73,7 @@ log() { echo "[run] $*" >&2; }
 usage() { awk 'NR > 1 && !/^#/ { exit } NR > 1 { sub(/^# ?/, ""); print }' "${BASH_SOURCE[0]}"; }
 usage_error() {
   echo "run.sh: error: $*" >&2
-  echo "usage: scripts/run.sh [--duration S] [--scenario S] [--controller C] [--plant P] [--actuators A[,B]] [--bag DIR] [--seed N] [--param NODE:NAME:=VALUE] [--json]; see --help" >&2
+  echo "usage: scripts/run.sh [--duration S] [--scenario S] [--controller C] [--plant P] [--actuators A[,B]] [--bag DIR] [--seed N] [--param NODE:NAME:=VALUE] [--faults PLAN.yaml] [--json]; see --help" >&2
   exit 2
 }
 join_by() { local sep="$1" out=""; shift; for x in "$@"; do out+="${out:+$sep}$x"; done; echo "$out"; }
@@ -75,7 +89,8 @@ BAG=""
 SEED=""
 JSON=0
 PARAMS=()
-NODE_NAMES=(plant epv lvdt pressure_sensor observer controller reference recorder)
+FAULT_PLAN=""
+NODE_NAMES=(plant epv lvdt pressure_sensor observer safety controller reference recorder)
 while (($#)); do
   opt="$1"
   value=""
@@ -86,13 +101,13 @@ while (($#)); do
   case "$opt" in
     -h | --help) usage; exit 0 ;;
     --json) ((has_value == 0)) || usage_error "--json takes no value"; JSON=1; shift; continue ;;
-    --duration | --scenario | --controller | --plant | --actuators | --bag | --seed | --param)
+    --duration | --scenario | --controller | --plant | --actuators | --bag | --seed | --param | --faults)
       if ((has_value == 0)); then
         (($# >= 2)) || usage_error "$opt needs a value"
         value="$2"; shift
       fi
       shift ;;
-    *) usage_error "unknown option '$1'; valid: --duration --scenario --controller --plant --actuators --bag --seed --param --json --help" ;;
+    *) usage_error "unknown option '$1'; valid: --duration --scenario --controller --plant --actuators --bag --seed --param --faults --json --help" ;;
   esac
   case "$opt" in
     --duration) DURATION="$value" ;;
@@ -102,6 +117,7 @@ while (($#)); do
     --actuators) ACTUATORS_ARG="$value" ;;
     --bag) BAG="$value" ;;
     --seed) SEED="$value" ;;
+    --faults) [[ -f "$value" ]] || usage_error "--faults: no such file '$value'"; FAULT_PLAN="$(cd "$(dirname "$value")" && pwd)/$(basename "$value")" ;;
     --param)
       [[ "$value" =~ ^([a-z_]+):([A-Za-z0-9_.]+):=(.+)$ ]] || usage_error "--param: '$value' is not NODE:NAME:=VALUE"
       contains "${BASH_REMATCH[1]}" "${NODE_NAMES[@]}" || usage_error "--param: unknown node '${BASH_REMATCH[1]}'; valid: $(join_by ", " "${NODE_NAMES[@]}")"
@@ -193,6 +209,20 @@ if [[ -n "${PAM_NODE_NICE:-}" ]]; then
     log "warning: PAM_NODE_NICE=$PAM_NODE_NICE is not fully allowed here (below 0 needs CAP_SYS_NICE)"
   fi
 fi
+RT_REQUEST="${PAM_RT_PRIORITY:-off}"
+RT_PRIORITY=""  # what the chain nodes get in PAM_RT_PRIORITY (empty: normal priority)
+case "$RT_REQUEST" in
+  off) ;;
+  auto) if chrt -f 10 true 2> /dev/null; then RT_PRIORITY=10; else log "note: real-time scheduling not permitted here: chain nodes run at normal priority"; fi ;;
+  # (default off: on this 2-core machine real-time executor threads gave 110 ms gaps in a quiet
+  # 60 s run, and whole processes under SCHED_FIFO livelocked once; docs/BENCHMARKS.md)
+  *)
+    [[ "$RT_REQUEST" =~ ^[0-9]+$ ]] && ((RT_REQUEST >= 1 && RT_REQUEST <= 98)) \
+      || { log "ERROR: PAM_RT_PRIORITY='$RT_REQUEST': valid: auto, off, 1..98"; exit 2; }
+    chrt -f "$RT_REQUEST" true 2> /dev/null || { log "ERROR: PAM_RT_PRIORITY=$RT_REQUEST: SCHED_FIFO not permitted here (needs CAP_SYS_NICE or an rtprio limit); use auto or off"; exit 2; }
+    RT_PRIORITY="$RT_REQUEST" ;;
+esac
+unset PAM_RT_PRIORITY  # set per node by start_node (the recorder and the tools get none)
 if command -v ros2 > /dev/null 2>&1; then LAUNCHER="ros2 run"; else LAUNCHER="installed executables"; fi
 CLK_TCK="$(getconf CLK_TCK)"
 NAMESPACES=()
@@ -202,8 +232,19 @@ for a in "${ACTUATORS[@]}"; do NAMESPACES+=("/$a"); done
 plan_text="$(python -m pam_controller.tools.run_graph plan --scenario "$SCENARIO" \
   --controller "$CONTROLLER" --plant "$PLANT")" || exit $?
 OVR_plant=() OVR_epv=() OVR_lvdt=() OVR_pressure_sensor=() OVR_observer=() OVR_controller=() OVR_reference=()
-OVR_recorder=()
+OVR_recorder=() OVR_safety=()
 eval "$plan_text"
+if [[ -n "$FAULT_PLAN" ]]; then  # a bad plan stops the run here, before any node starts
+  python -m pam_controller.tools.fault_plan check "$FAULT_PLAN" --actuators "$(join_by , "${ACTUATORS[@]}")" \
+    --duration "$DURATION" || { rc=$?; ((rc == 2)) && echo "run.sh: error: --faults: see above" >&2; exit "$rc"; }
+fi
+if [[ -z "$RT_PRIORITY" ]]; then
+  # Without real-time priority a loaded machine stalls the simulated sensors for tens of ms now and
+  # then; each such gap would latch the chain (smc_node latch_after_s 0: every stale vent needs a
+  # re-arm). Gaps up to 0.1 s then vent and resume by themselves (pam_controller/safety.py).
+  OVR_controller+=(-p latch_after_s:=0.1)
+  log "stale gaps up to 0.1 s vent and resume without a re-arm at normal priority (latch_after_s:=0.1; docs/SAFETY.md)"
+fi
 for p in "${PARAMS[@]}"; do  # --param NODE:NAME:=VALUE, after the plan's overrides (the last wins)
   node="${p%%:*}"
   declare -n ovr="OVR_$node"
@@ -224,6 +265,7 @@ STATUS=0
 
 is_alive() {  # pid: running (a zombie counts as exited)
   local stat
+  [[ "$1" =~ ^[0-9]+$ ]] || return 1  # no pid (/proc//stat would be the machine's /proc/stat)
   stat="$(cat "/proc/$1/stat" 2> /dev/null)" || return 1
   stat="${stat##*) }"
   [[ "${stat%% *}" != Z ]]
@@ -234,6 +276,7 @@ params_file() {  # exe -> its params file in share/<pkg>/config
     plant_node | epv_node | lvdt_node | pressure_sensor_node) echo "$INSTALL/pam_hw_sim/share/pam_hw_sim/config/$1.yaml" ;;
     observer_node) echo "$INSTALL/pam_controller/share/pam_controller/config/observer.yaml" ;;
     smc_node) echo "$INSTALL/pam_controller/share/pam_controller/config/smc.yaml" ;;
+    safety_node) echo "$INSTALL/pam_controller/share/pam_controller/config/safety.yaml" ;;
     reference_node) echo "$INSTALL/pam_controller/share/pam_controller/config/reference.yaml" ;;
     recorder_node) echo "$INSTALL/pam_controller/share/pam_controller/config/recorder.yaml" ;;
   esac
@@ -247,6 +290,11 @@ start_node() {  # namespace pkg exe name [ros args...]
   if [[ "$LAUNCHER" == "ros2 run" ]]; then cmd=(ros2 run "$pkg" "$exe"); else cmd=("$INSTALL/$pkg/lib/$pkg/$exe"); fi
   [[ "$LAUNCHER" == "ros2 run" || -x "${cmd[0]}" ]] || { log "ERROR: ${cmd[0]} not found: is pam_ws built (scripts/setup.sh)?"; return 1; }
   [[ -z "${PAM_NODE_NICE:-}" ]] || cmd=(nice -n "$PAM_NODE_NICE" "${cmd[@]}")
+  # Real time for the chain's executor threads (node_main.py); the recorder buffers (QoS depth)
+  # and writes to disk at normal priority.
+  local rt="off"
+  [[ -z "$RT_PRIORITY" || "$exe" == recorder_node ]] || rt="$RT_PRIORITY"
+  cmd=(env "PAM_RT_PRIORITY=$rt" "${cmd[@]}")
   # setsid: a session of its own, so that a Ctrl-C in the terminal reaches only this script, which
   # then stops the nodes in order (recorder last).
   setsid "${cmd[@]}" --ros-args -r "__ns:=$ns" --params-file "$(params_file "$exe")" "$@" \
@@ -279,6 +327,12 @@ find_dead_node() {  # sets DEAD to "name (exit code, log)" of a node that exited
 }
 
 log_of() { echo "$LOG_DIR/$(echo "${NAMES[$1]#/}" | tr / .).log"; }
+
+FAULTS_PID=""  # the fault-plan injector (--faults), while it runs
+FAULTS_CODE=""
+planned_kill() {  # index: true if the fault plan killed this node (it says so before the signal)
+  [[ -n "$FAULT_PLAN" ]] && grep -qx "killing ${NAMES[$1]} ${PIDS[$1]}" "$LOG_DIR/fault_plan.out" 2> /dev/null
+}
 
 signal_and_wait() {  # timeout_s index...: SIGINT, wait, report and kill those still running
   local timeout="$1" i deadline still
@@ -338,19 +392,29 @@ stop_graph() {
     wait "$PROBE_PID" 2> /dev/null || true
     PROBE_PID=""
   fi
+  if [[ -n "$FAULTS_PID" ]]; then  # stopped first: no action may hit a stopping graph
+    is_alive "$FAULTS_PID" && { log "stopping the fault plan before its end"; kill -INT "$FAULTS_PID" 2> /dev/null; }
+    FAULTS_CODE=0
+    wait "$FAULTS_PID" 2> /dev/null || FAULTS_CODE=$?
+    FAULTS_PID=""
+    ((FAULTS_CODE == 0)) || { log "ERROR: the fault plan failed (exit $FAULTS_CODE; log: $LOG_DIR/fault_plan.log)"; STATUS=1; }
+  fi
   ((${#PIDS[@]})) || return 0
   local others=() i
   for i in "${!PIDS[@]}"; do [[ "$i" == "$RECORDER_INDEX" ]] || others+=("$i"); done
   log "stopping ${#others[@]} nodes (SIGINT), then the recorder"
   ((${#others[@]} == 0)) || signal_and_wait "$STOP_TIMEOUT_S" "${others[@]}"
   [[ -z "$RECORDER_INDEX" ]] || signal_and_wait "$RECORDER_STOP_TIMEOUT_S" "$RECORDER_INDEX"
-  local bad=()
-  for i in "${!PIDS[@]}"; do [[ "${CODES[$i]}" == 0 ]] || bad+=("${NAMES[$i]}=${CODES[$i]}"); done
+  local bad=() planned=0
+  for i in "${!PIDS[@]}"; do
+    if planned_kill "$i"; then log "${NAMES[$i]} was killed by the fault plan (exit ${CODES[$i]}): expected"; planned=$((planned + 1)); continue; fi
+    [[ "${CODES[$i]}" == 0 ]] || bad+=("${NAMES[$i]}=${CODES[$i]}")
+  done
   if ((${#bad[@]})); then
     log "ERROR: nodes that did not exit with code 0: ${bad[*]} (logs in $LOG_DIR)"
     STATUS=1
   else
-    log "all ${#PIDS[@]} nodes exited with code 0"
+    log "all $((${#PIDS[@]} - planned)) nodes exited with code 0$( ((planned)) && echo " (and $planned killed by the fault plan)")"
   fi
 }
 
@@ -386,10 +450,11 @@ write_run_json() {  # phase
     local actuators="" a
     for a in "${ACTUATORS[@]}"; do actuators+="${actuators:+, }$(json_str "$a")"; done
     echo "  \"seed\": ${SEED:-null}, \"actuators\": [$actuators],"
-    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null},"
+    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null}, \"rt_priority\": ${RT_PRIORITY:-null},"
     local params="" p
     for p in "${PARAMS[@]}"; do params+="${params:+, }$(json_str "$p")"; done
     echo "  \"defaults_file\": $(json_str "$PLAN_DEFAULTS_FILE"), \"extra_params\": [$params],"
+    echo "  \"fault_plan\": $([[ -n "$FAULT_PLAN" ]] && json_str "$FAULT_PLAN" || echo null), \"fault_plan_exit_code\": ${FAULTS_CODE:-null},"
     echo "  \"startup_s\": ${STARTUP_S:-null}, \"interrupted\": $( ((INTERRUPTED)) && echo true || echo false),"
     echo "  \"cpu_wall_s\": ${wall_s:-null}, \"clock_ticks_per_s\": $CLK_TCK,"
     echo "  \"nodes\": ["
@@ -447,7 +512,7 @@ fail_run() {  # status message
 # ---- start ----------------------------------------------------------------------------------
 log "run dir $RUN_DIR (node logs in $LOG_DIR)"
 log "ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery LOCALHOST; look with: ROS_DOMAIN_ID=$ROS_DOMAIN_ID scripts/pam_topic list"
-log "$SCENARIO on $PLANT with $CONTROLLER for $DURATION s, actuators: ${ACTUATORS[*]} ($LAUNCHER, $PAM_EXECUTOR executor)"
+log "$SCENARIO on $PLANT with $CONTROLLER for $DURATION s, actuators: ${ACTUATORS[*]} ($LAUNCHER, $PAM_EXECUTOR executor, $([[ -n "$RT_PRIORITY" ]] && echo "SCHED_FIFO $RT_PRIORITY (executor threads)" || echo "normal priority"))"
 T_START=$SECONDS
 
 ns_list="$(join_by , "${NAMESPACES[@]}")"
@@ -465,6 +530,8 @@ for ns in "${NAMESPACES[@]}"; do
   # shellcheck disable=SC2046
   start_node "$ns" pam_hw_sim pressure_sensor_node pressure_sensor "${OVR_pressure_sensor[@]}" $(seed_args 2)
   if ((PLAN_USES_OBSERVER)); then start_node "$ns" pam_controller observer_node observer "${OVR_observer[@]}"; fi
+  # The supervisor before the controller: its latched safety/state is there when the law starts.
+  start_node "$ns" pam_controller safety_node safety "${OVR_safety[@]}"
   start_node "$ns" pam_controller smc_node controller "${OVR_controller[@]}"
   k=$((k + 1))
 done
@@ -482,6 +549,9 @@ done
 wait_probe "the reference" reference || rc=$?
 ((rc == 0)) || fail_run "$([[ $rc == 130 ]] && echo 130 || echo 1)" "start-up aborted"
 read -r _ FIRST_REFERENCE_S RECORDING_REFERENCE_S < <(grep '^reference ' "$LOG_DIR/probe.out")
+# The probe then arms every chain (safety/arm; the supervisors start disarmed, run_graph.py).
+wait_probe "the arming" arm || rc=$?
+((rc == 0)) || fail_run "$([[ $rc == 130 ]] && echo 130 || echo 1)" "start-up aborted: a chain could not be armed"
 # The bag must hold the scenario's start: each reference node holds its clock at t = 0 until its
 # controller and the recorder subscribe (wait_for_subscriber_nodes, run_graph.py), and logs the
 # ROS time at which its clock starts. The run is timed from the latest of those starts.
@@ -496,10 +566,12 @@ for _ in $(seq 300); do
   sleep 0.1 || true
 done
 [[ -n "$SCENARIO_ORIGIN_S" ]] || fail_run 1 "ERROR: a reference node's clock did not start within 30 s (its controller or the recorder never subscribed); see $LOG_DIR"
-for _ in $(seq 50); do is_alive "$PROBE_PID" || break; sleep 0.1 || true; done
-is_alive "$PROBE_PID" && kill -KILL "$PROBE_PID" 2> /dev/null
-wait "$PROBE_PID" 2> /dev/null || true
-PROBE_PID=""
+if [[ -n "$PROBE_PID" ]]; then  # wait_probe clears it once the probe has exited
+  for _ in $(seq 50); do is_alive "$PROBE_PID" || break; sleep 0.1 || true; done
+  if is_alive "$PROBE_PID"; then kill -KILL "$PROBE_PID" 2> /dev/null || true; fi
+  wait "$PROBE_PID" 2> /dev/null || true
+  PROBE_PID=""
+fi
 STARTUP_S=$((SECONDS - T_START))
 # The reference node's t = 0 is at most one period before SCENARIO_ORIGIN_S.
 END_S="$(awk -v r="$SCENARIO_ORIGIN_S" -v d="$PLAN_START_DELAY_S" -v D="$DURATION" 'BEGIN { printf "%.3f", r + d + D + 0.3 }')"
@@ -507,12 +579,21 @@ log "reference up after $STARTUP_S s; running until scenario time $DURATION s"
 snapshot_cpu CPU_START
 CPU_T0="$(now_s)"
 write_run_json ""  # the pids, for whoever watches the run (completed at the end)
+if [[ -n "$FAULT_PLAN" ]]; then  # its t_s = 0 is the scenario's start; the pids for kill from run.json
+  # nice: its start-up (an interpreter importing rclpy) must not stall the chain it tests.
+  setsid nice -n 10 python -m pam_controller.tools.fault_plan run "$FAULT_PLAN" --namespaces "$ns_list" \
+    --origin-s "$(awk -v r="$SCENARIO_ORIGIN_S" -v d="$PLAN_START_DELAY_S" 'BEGIN { printf "%.3f", r + d }')" \
+    --run-json "$RUN_JSON" > "$LOG_DIR/fault_plan.out" 2> "$LOG_DIR/fault_plan.log" < /dev/null &
+  FAULTS_PID=$!
+  log "fault plan $FAULT_PLAN started (log: $LOG_DIR/fault_plan.log)"
+fi
 
 # ---- run ------------------------------------------------------------------------------------
 last_progress=$SECONDS
 while awk -v now="$(now_s)" -v end="$END_S" 'BEGIN { exit !(now < end) }'; do
   ((INTERRUPTED == 0)) || break
   if find_dead_node; then
+    if planned_kill "$DEAD_INDEX"; then log "$DEAD: killed by the fault plan (expected)"; continue; fi
     log "ERROR: $DEAD stopped during the run"
     STATUS=1
     break
@@ -533,6 +614,12 @@ REPORT_DURATION="$(awk -v now="$(now_s)" -v end="$END_S" -v D="$DURATION" \
 stop_graph
 write_run_json "$CPU_WALL_S"
 log "bag: $BAG"
+# A recorder killed by the fault plan leaves its bag unclosed: repair it (everything flushed up to
+# its last flush_period_s is kept, docs/SAFETY.md) so that the report can read it.
+if [[ -n "$RECORDER_INDEX" ]] && planned_kill "$RECORDER_INDEX"; then
+  log "the recorder was killed by the fault plan: repairing the bag"
+  python -m pam_controller.tools.bag_repair "$BAG" >&2 || { log "ERROR: bag repair failed"; STATUS=1; }
+fi
 
 # ---- report ---------------------------------------------------------------------------------
 report_args=("$BAG" --plot "$PLOT" --duration "$REPORT_DURATION" --run-info "$RUN_JSON" --write "$REPORT")

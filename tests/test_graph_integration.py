@@ -25,6 +25,7 @@ import yaml
 from pam_controller.sim import metrics
 from pam_controller.tools import run_graph, run_report
 from pam_model.bag_io import BagError, bag_summary, read_topics
+from pam_msgs.msg import ControllerState
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 RUN_SH = REPO_ROOT / "scripts" / "run.sh"
@@ -270,8 +271,8 @@ def test_nodes_exit_0_after_sigint_and_nothing_is_left(default_run):
     nodes = report["run"]["nodes"]
     names = {n["name"] for n in nodes}
     assert names == {"/recorder", "/thumb/plant", "/thumb/epv", "/thumb/lvdt",
-                     "/thumb/pressure_sensor", "/thumb/observer", "/thumb/controller",
-                     "/thumb/reference"}
+                     "/thumb/pressure_sensor", "/thumb/observer", "/thumb/safety",
+                     "/thumb/controller", "/thumb/reference"}
     assert {n["name"]: n["exit_code"] for n in nodes} == dict.fromkeys(names, 0)
     assert_nothing_left(report["run"])
 
@@ -296,6 +297,25 @@ def test_default_smcbndo_tracks_the_sine(default_run):
     assert rms < 2.0e-3
 
 
+def test_the_supervisor_arms_the_run_before_the_scenario_and_it_never_vents(default_run):
+    """run.sh's start-up probe arms the chain (safety/arm; the supervisor starts disarmed) before
+    the scenario, and nothing disarms or latches it during the scenario: the law commands every
+    step (from the bag: safety/state and controller_state)."""
+    _, report, bag = default_run
+    start, end = scenario_window(report, "thumb")
+    state = read_topics(bag, ["/thumb/safety/state"],
+                        ["header.stamp", "armed", "estop_engaged"])["/thumb/safety/state"]
+    armed = np.asarray(state["armed"], dtype=bool)
+    assert not armed[0]  # the supervisor's first state: not armed
+    assert armed.any() and state["header.stamp"][armed].min() < start
+    assert not np.asarray(state["estop_engaged"], dtype=bool).any()
+    ctrl = read_topics(bag, ["/thumb/controller_state"],
+                       ["header.stamp", "fault_flags"])["/thumb/controller_state"]
+    during = (ctrl["header.stamp"] >= start) & (ctrl["header.stamp"] < end)
+    vent = ControllerState.FAULT_NOT_ARMED | ControllerState.FAULT_ESTOP
+    assert during.sum() > 0 and not np.any(ctrl["fault_flags"][during] & vent)
+
+
 # --- two chains -------------------------------------------------------------------------------
 
 def test_two_chains_run_independently(two_chains):
@@ -304,7 +324,7 @@ def test_two_chains_run_independently(two_chains):
     names = {n["name"] for n in report["run"]["nodes"]}
     for chain in ("thumb", "fingers"):
         assert {f"/{chain}/{n}" for n in ("plant", "epv", "lvdt", "pressure_sensor",
-                                          "controller", "reference")} <= names
+                                          "safety", "controller", "reference")} <= names
         assert f"/{chain}/observer" not in names  # pid needs no observer
     assert {n["exit_code"] for n in report["run"]["nodes"]} == {0}
     assert report["messages_lost"] == 0

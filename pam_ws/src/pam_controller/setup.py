@@ -44,6 +44,7 @@ setup(
         "console_scripts": [
             "observer_node = pam_controller.observer_node:main",
             "smc_node = pam_controller.smc_node:main",
+            "safety_node = pam_controller.safety_node:main",
             "reference_node = pam_controller.reference_node:main",
             "recorder_node = pam_controller.recorder_node:main",
         ],

@@ -28,6 +28,13 @@
       tie_rule: measured      # measured | lower: K branch when both/neither candidate fits
     velocity:
       bandwidth_hz: 10.0      # alpha-beta velocity estimator [Hz], < 1/(2 period_s); 0 = raw difference
+    position_gate:            # refuses implausible Position samples, LVDT spikes (position_gate.py)
+      enabled: true           # [-]; false = every sample is used
+      max_acceleration_mps2: 50.0 # plausible acceleration a_max [m/s^2]; bound = a_max period_s^2
+                              #   + 6 sqrt(6) noise_std_m = 3.35 mm at 125 Hz
+      noise_std_m: 0.00001    # LVDT noise std the bound allows for [m]
+      max_consecutive: 3      # refusals in a row, then the next implausible sample restarts the
+                              #   velocity tracker at it with v = 0 [samples]
     # Received values beyond these are refused as bad input (counted on /diagnostics).
     input:
       max_abs_position_m: 0.1       # |x|, |xd| [m] (the muscle strokes 0.05 m)

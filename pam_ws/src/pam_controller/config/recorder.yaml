@@ -10,3 +10,4 @@
     namespaces: [""]          # namespaces for ["all"]; [""] or [] = the node's own namespace, "/" = all
     rescan_period_s: 0.2      # graph re-scan period for new topics [s]
     queue_depth: 1000         # keep-last depth of each recording subscription [messages]
+    flush_period_s: 1.0       # a received message is in the file within this [s]: what SIGKILL loses

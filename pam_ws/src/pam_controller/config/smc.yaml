@@ -9,7 +9,17 @@
     stale_periods: 3          # position/pressure/reference older than this many periods: vent [periods]
     pressure_wait_s: 0.002    # a Position waits this long for its period's pressure sample [s]; 0 = never
     max_pressure_pa: 300000.0 # pressure command limit [Pa gauge]; commands are clamped to [0, this]
-    provide_estop_service: true  # serve safety/set_estop (false: a safety supervisor serves it)
+    provide_estop_service: false # serve safety/set_estop here (false: safety_node serves it)
+    require_rearm: true       # data missing while running latches at 0 Pa until re-armed [-]
+    latch_after_s: 0.0        # ... when missing longer than this too (sample stamps) [s]; 0 = any
+                              # stale gap latches (run.sh: 0.1 unless real-time, opt-in)
+    safety_timeout_s: 3.5     # no safety/state for this long (once one came): supervisor lost,
+                              # vent and latch until armed again [s] (3 of its 1 s heartbeats + margin)
+    on_stale_estimate: vent   # smcbndo without a fresh d_hat: vent (latched if running) | fallback
+                              # (d_hat = 0, eq. 20) [-]
+    soft_limit:               # position soft limit (smc_node.py, safety.SoftLimit)
+      position_m: 0.045       # [m] (90 % of 50 mm): references held here, above it the command is
+                              # capped at the nominal holding pressure of this position
     smc:                      # SMC / SMCBNDO design (eqs. 17-20, 31); Gamma read as m/s (smc.py)
       lambda_per_s: 150.0     # sliding surface slope lambda [1/s]
       boundary_layer_mps: 2.0 # boundary layer Gamma [m/s]
@@ -22,6 +32,7 @@
       direction_deadband_mps: 0.0  # |x'| at or below which inflation/deflation is held [m/s]
       pressure_loop_gain: 0.0 # inner pressure loop c = P + L (P - P_meas) around the valve [-]; 0 = off
       reference_lead_s: 0.0   # reference advanced by T: xd + T xd' + T^2/2 xd'' [s]; 0 = off
+      state_prediction_s: 0.0 # measured x, x' predicted Tp ahead with the model [s]; 0 = off
       break_aware: false      # break-aware command at the K break (smc.py) [-]; false = plain law
     pid:                      # PID baseline (pid.py defaults); dt = period_s, clamp = max_pressure_pa
       kp_pa_per_m: 1000000.0      # proportional gain [Pa/m]
@@ -51,6 +62,13 @@
       tie_rule: measured      # measured | lower: K branch when both/neither candidate fits
     velocity:
       bandwidth_hz: 10.0      # alpha-beta velocity estimator [Hz], < 1/(2 period_s); 0 = raw difference
+    position_gate:            # refuses implausible Position samples, LVDT spikes (position_gate.py)
+      enabled: true           # [-]; false = every sample is used
+      max_acceleration_mps2: 50.0 # plausible acceleration a_max [m/s^2]; bound = a_max period_s^2
+                              #   + 6 sqrt(6) noise_std_m = 3.35 mm at 125 Hz
+      noise_std_m: 0.00001    # LVDT noise std the bound allows for [m]
+      max_consecutive: 3      # refusals in a row, then the next implausible sample restarts the
+                              #   velocity tracker at it with v = 0 [samples]
     # Received values beyond these are refused as bad input (counted on /diagnostics).
     input:
       max_abs_position_m: 0.1       # |x|, |xd| [m] (the muscle strokes 0.05 m)

@@ -8,10 +8,11 @@ combination the library refuses) becomes a ConfigError naming the parameter grou
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import TypeVar
 
-from pam_graph.params import ConfigError, declare_choice, declare_float
+from pam_graph.params import ConfigError, declare_bool, declare_choice, declare_float, declare_int
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -21,6 +22,12 @@ from rclpy.exceptions import (
 from rclpy.node import Node
 
 from pam_controller.nominal import K_MODELS, TIE_RULES, NominalModel
+from pam_controller.position_gate import (
+    DEFAULT_MAX_ACCELERATION_MPS2,
+    DEFAULT_MAX_CONSECUTIVE,
+    DEFAULT_NOISE_STD_M,
+    PositionGate,
+)
 from pam_controller.velocity import DEFAULT_BANDWIDTH_HZ, VelocityEstimator
 from pam_model.coefficients import FIELDS, NOMINAL, CoefficientError, PlantCoefficients
 
@@ -75,6 +82,23 @@ def declare_velocity(node: Node, period_s: float) -> VelocityEstimator:
                        "0 = raw backward difference", 0.0, 0.999 * nyquist)
     return library(node, "velocity",
                    lambda: VelocityEstimator(period_s, 1, None if bw == 0.0 else bw))
+
+
+def declare_position_gate(node: Node, period_s: float) -> PositionGate:
+    """``position_gate.*``: the plausibility gate on Position samples (position_gate.py)."""
+    enabled = declare_bool(node, "position_gate.enabled", True,
+                           "refuse implausible Position samples (LVDT spikes)")
+    accel = declare_float(node, "position_gate.max_acceleration_mps2",
+                          DEFAULT_MAX_ACCELERATION_MPS2, "m/s^2",
+                          "plausible acceleration a_max; bound = a_max period^2 + 6 sqrt(6) "
+                          "noise_std_m", 1.0, 1.0e4)
+    noise = declare_float(node, "position_gate.noise_std_m", DEFAULT_NOISE_STD_M, "m",
+                          "LVDT noise std the bound allows for", 0.0, 1.0e-3)
+    runs = declare_int(node, "position_gate.max_consecutive", DEFAULT_MAX_CONSECUTIVE, "samples",
+                       "refusals in a row after which the next implausible sample restarts the "
+                       "velocity tracker at it (v = 0)", 0, 1000)
+    return library(node, "position_gate", lambda: PositionGate(
+        period_s, accel if enabled else math.inf, noise, runs))
 
 
 def declare_input_limits(node: Node) -> tuple[float, float, float]:

@@ -10,7 +10,10 @@ f_hat + b_hat P needs the pressure in the muscle, not the valve command).
 No estimate is published while the pressure is missing or older than ``stale_periods`` periods;
 after such a gap, or a gap in the position stream, the velocity estimator and the observer restart
 (their recursions assume one sample per ``period_s``). Refused inputs (NaN, inf, out of range,
-wrong frame, stamps that do not advance) are counted and reported on /diagnostics.
+wrong frame, stamps that do not advance) are counted and reported on /diagnostics. An implausible
+Position (``position_gate.*``, pam_controller/position_gate.py: an LVDT spike) is not used: the
+velocity tracker keeps its state and the observer runs on the tracker's prediction instead, as in
+smc_node and the offline simulator; counted.
 
 Parameters: ``config/observer.yaml``.
 """
@@ -31,6 +34,7 @@ from pam_controller.node_common import (
     declare_input_limits,
     declare_nominal,
     declare_period,
+    declare_position_gate,
     declare_velocity,
     library,
 )
@@ -40,6 +44,7 @@ from pam_controller.observer import (
     METHODS,
     NonlinearDisturbanceObserver,
 )
+from pam_controller.position_gate import gated_velocity_one
 from pam_msgs.msg import DisturbanceEstimate, Position
 
 NODE_NAME = "observer"
@@ -70,6 +75,7 @@ class ObserverNode(Node):
         pressure_held = declare_bool(self, "observer.pressure_held", False,
                                      "evaluate f_hat, b_hat on the newest pressure over a step")
         self.velocity = declare_velocity(self, self.period_s)
+        self.position_gate = declare_position_gate(self, self.period_s)
         self.observer = library(self, "observer", lambda: NonlinearDisturbanceObserver(
             c1, c2, self.period_s, nominal, n=1, method=method, pressure_held=pressure_held))
         self.stale_ns = int(round(stale_periods * self.period_s * 1e9))
@@ -130,12 +136,17 @@ class ObserverNode(Node):
             return
         if gap or self._restart:
             self.velocity.reset()
+            self.position_gate.forget()
             self.observer.reset()
             self.restarts += 1
             self._restart = False
-        v = self.velocity.update(sample.position_m)
-        d_hat = self.observer.update(sample.position_m, v, pressure.pressure_pa)
-        d = float(d_hat[0])
+        v, plausible, predicted_m = gated_velocity_one(self.position_gate, self.velocity,
+                                                       sample.position_m)
+        x = sample.position_m
+        if not plausible:  # an LVDT spike (position_gate.py): coast on the prediction, as smc_node
+            self._mon_position.reject()
+            x = predicted_m
+        d = float(self.observer.update(x, v, pressure.pressure_pa)[0])
         if not abs(d) <= self.max_abs_disturbance_n:  # also catches NaN
             self.get_logger().warn(f"d_hat = {d} N beyond input.max_abs_disturbance_n: restarting",
                                    throttle_duration_sec=1.0)
@@ -143,14 +154,16 @@ class ObserverNode(Node):
             return
         self.last_d_hat_n = d
         self._pub.publish(translate.disturbance_estimate_msg(
-            d, float(v[0]), float(self.observer.z[0]), self._now_ns(), sample.stamp_ns,
+            d, v, float(self.observer.z[0]), self._now_ns(), sample.stamp_ns,
             self._msg))
         self.published += 1
 
     def _diag_values(self) -> dict[str, str]:
         return {"d_hat [N]": f"{self.last_d_hat_n:.4f}", "published": str(self.published),
                 "skipped (no fresh pressure)": str(self.skipped_no_pressure),
-                "restarts": str(self.restarts)}
+                "restarts": str(self.restarts),
+                "positions refused (implausible)": str(int(self.position_gate.refused[0])),
+                "position gate restarts": str(int(self.position_gate.restarts[0]))}
 
 
 main = main_for(ObserverNode)

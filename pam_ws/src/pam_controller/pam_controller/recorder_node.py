@@ -20,8 +20,14 @@ Where: ``output_dir/bag_name`` (``bag_name`` empty: ``pam_YYYYmmdd_HHMMSS``, suf
 if taken); a relative ``output_dir`` is relative to the working directory. ``storage``: ``mcap``
 (default) or ``sqlite3``.
 
-``close()`` (called by ``run_node`` on every exit path, Ctrl-C included) closes the bag, so every
-received message is in it, and logs the number of messages received and written per topic.
+Crash safety: every ``flush_period_s / 2`` the bag is flushed (:meth:`BagWriter.flush`: the
+current MCAP chunk is closed and written, or the sqlite3 transaction committed), so every message
+is in the file at most ``flush_period_s`` after its reception, barring an executor stall longer
+than half the period. A recorder killed with SIGKILL thus leaves a bag that ``scripts/bag_repair``
+completes up to at most its last ``flush_period_s``; until repaired, the readers (``bag_info``,
+``read_topics``) say it is incomplete. ``close()`` (called by ``run_node`` on every exit path,
+Ctrl-C included) closes the bag, so every received message is in it, and logs the number of
+messages received and written per topic.
 Parameters: ``config/recorder.yaml``.
 """
 
@@ -84,6 +90,9 @@ class RecorderNode(Node):
                                  "period of the graph scan for new topics", 0.05, 60.0)
         self.queue_depth = declare_int(self, "queue_depth", 1000, "messages",
                                        "keep-last depth of each recording subscription", 1, 100000)
+        flush_s = declare_float(self, "flush_period_s", 1.0, "s",
+                                "longest time a received message stays out of the file (what "
+                                "a SIGKILL loses)", 0.05, 60.0)
         if ALL in include and len(include) != 1:
             raise ConfigError(f"parameter 'topics' of node '{self.get_name()}': \"all\" must be "
                               f"the only entry, got {include}")
@@ -117,6 +126,8 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording to {self.bag_path} ({self.storage}): {what}")
         self.scan()
         self._timer = self.create_timer(rescan_s, self.scan)
+        # Half the period: a message received just after a flush is still written within it.
+        self._flush_timer = self.create_timer(flush_s / 2.0, self.flush)
 
     def selected(self, topic: str) -> bool:
         """Whether ``topic`` (a full name) is to be recorded."""
@@ -167,6 +178,11 @@ class RecorderNode(Node):
         self.received[topic] += 1
         if self.writer.is_open:
             self.writer.write(topic, self.get_clock().now().nanoseconds, data)
+
+    def flush(self) -> None:
+        """Put every message written so far into the bag file (survives a SIGKILL)."""
+        if self.writer.is_open:
+            self.writer.flush()
 
     def counts(self) -> dict[str, tuple[int, int]]:
         """Topic -> (messages received, messages written)."""

@@ -68,6 +68,10 @@ Options for the sampled loop with real hardware (all off by default: the paper's
   P_meas)`` (:mod:`pam_controller.pressure_loop`), which cancels most of the EPV lag;
 * ``reference_lead_s`` T: the reference is advanced by T (``xd + T xd' + T^2/2 xd''``), to offset
   the delay that is left (ZOH, valve, velocity estimate);
+* ``state_prediction_s`` Tp: the law acts on the measured state predicted Tp ahead with the
+  model, ``x + Tp x' + Tp^2/2 a``, ``x' + Tp a``, ``a = f_hat + b_hat P_meas + d_hat/M`` (a
+  Smith-predictor-like correction of the known measurement -> valve delay; the reference lead
+  only advances the reference, this also advances the feedback);
 * ``break_aware``, the break-aware command. Where the plant's K jumps at the break, the lumped
   model error d differs on the two branches (by up to ~100 N for plants within +-20 %), and where
   the plant's acceleration jumps *up* across the break no static pressure holds the position (C2:
@@ -147,6 +151,8 @@ class SmcParams:
     reference_lead_s: T [s] by which the reference is advanced, ``xd + T xd' + T^2/2 xd''``,
         ``xd' + T xd''`` (xd'' kept), to offset the delay of the sampled loop with a lagging valve
         (docs/TUNING_125HZ.md); 0 (default) = the reference as given.
+    state_prediction_s: Tp [s] over which the measured x, x' are predicted with the model
+        before the law uses them (module docstring); 0 (default) = the measured state.
     break_aware: the break-aware command at the K break (module docstring, "Break-aware
         command"); False (default) = the plain law.
     """
@@ -164,6 +170,7 @@ class SmcParams:
     direction_deadband_mps: float = 0.0
     pressure_loop_gain: float = 0.0
     reference_lead_s: float = 0.0
+    state_prediction_s: float = 0.0
     break_aware: bool = False
 
     def __post_init__(self) -> None:
@@ -180,6 +187,7 @@ class SmcParams:
         _check("direction_deadband_mps", self.direction_deadband_mps, 0.0)
         _check("pressure_loop_gain", self.pressure_loop_gain, 0.0)
         _check("reference_lead_s", self.reference_lead_s, 0.0)
+        _check("state_prediction_s", self.state_prediction_s, 0.0)
         if not isinstance(self.break_aware, bool):
             raise ValueError(f"break_aware: must be true or false, got {self.break_aware!r}")
 
@@ -305,6 +313,11 @@ class SlidingModeController:
         moving = np.abs(v) > p.direction_deadband_mps
         self._direction = model.motion_direction(np.where(moving, v, 0.0), self._direction)
 
+        if p.state_prediction_s:
+            # Model acceleration on the measured pressure's branch, plus the observer's force.
+            tp = p.state_prediction_s
+            acc = self.nominal.acceleration(x, v, p_meas, self._direction) + d_hat / mass
+            x, v = x + tp * v + 0.5 * tp * tp * acc, v + tp * acc
         if p.reference_lead_s:
             lead = p.reference_lead_s
             xd, vd = xd + lead * vd + 0.5 * lead * lead * ad, vd + lead * ad

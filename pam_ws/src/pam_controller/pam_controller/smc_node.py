@@ -9,8 +9,9 @@ Topics (relative to the namespace, ``pam_graph.topics``):
 * out: ``pressure_command`` (pam_msgs/PressureCommand, Pa) and ``controller_state``
   (pam_msgs/ControllerState, ``measurement_stamp`` = the stamp of the Position used),
   ``qos.STREAM``;
-* service ``safety/set_estop`` (pam_msgs/SetEStop), unless ``provide_estop_service`` is false (a
-  safety supervisor that owns it then publishes ``safety/state``).
+* service ``safety/set_estop`` (pam_msgs/SetEStop) only if ``provide_estop_service`` is true
+  (default false: safety_node owns it and publishes ``safety/state``; true is for running
+  without a supervisor).
 
 Reference. The latest reference sample is 0-8 ms older than the Position (the reference node's
 timer is not in phase with the sensor); the law evaluates it at the Position's stamp
@@ -47,21 +48,54 @@ order filter of bandwidth c2/M = 30 rad/s (time constant 33 ms, observer.py), so
 is a phase lag of 0.24 rad at its bandwidth and much less for the slow disturbances it is meant to
 track (friction changing with the direction of motion, model error). ControllerState records the
 d_hat used; its DisturbanceEstimate's measurement_stamp in the bag gives its age. No d_hat yet, or
-one older than ``stale_periods`` periods: d_hat = 0 is used (eq. 31 falls back to eq. 20) and
-/diagnostics counts it.
+one older than ``stale_periods`` periods: by default (``on_stale_estimate: vent``) the command is
+0 Pa with FAULT_NOT_ARMED, latched if the law was running (the observer was lost: eq. 20 alone
+does not hold plant C1 with the tuned set, the muscle ran away within 0.5 s in the graph);
+``on_stale_estimate: fallback`` uses d_hat = 0 (eq. 31 falls back to eq. 20). /diagnostics counts
+both.
 
-Safety basics (a later issue deepens them). The command is clamped to ``[0, max_pressure_pa]``. It
-is 0 Pa (vent) with ControllerState fault flags when:
+Safety (logic in ``safety.py``; the supervisor is safety_node). The command is clamped to
+``[0, max_pressure_pa]``. It is 0 Pa (vent) with ControllerState fault flags when:
 
 * the e-stop is engaged (service, or ``safety/state.estop_engaged``): FAULT_ESTOP;
 * a received SafetyState says ``armed = false`` (no SafetyState received: armed), or there is no
-  reference fresher than ``stale_periods`` periods (nothing to track): FAULT_NOT_ARMED;
+  reference fresher than ``stale_periods`` periods (nothing to track), or the controller is
+  latched (below): FAULT_NOT_ARMED;
+* the supervisor is lost: once a SafetyState came, none for ``safety_timeout_s`` (3.5 s, 3 of
+  safety_node's 1 s heartbeats + margin; ``safety.SupervisorWatch``, a timer reset by each
+  SafetyState): 0 Pa at once and latched (FAULT_NOT_ARMED) until a fresh arming, since nobody
+  could e-stop the chain any more; counted on /diagnostics ("supervisor losses");
 * the Position or the pressure is older than ``stale_periods`` periods: FAULT_POSITION_STALE /
   FAULT_PRESSURE_STALE. The event-driven law cannot run without Positions, so a watchdog timer,
   reset by every accepted Position, fires ``stale_periods`` periods after the last one (and
   before the first one) and then every ``stale_periods`` periods, each time commanding 0 Pa;
 * the law's output is NaN: FAULT_BAD_INPUT. A refused input message sets FAULT_BAD_INPUT on the
-  next state; the valve keeps the previous command until the position goes stale.
+  next state; the valve keeps the previous command until the position goes stale;
+* the Position is implausible (``position_gate.*``, pam_controller/position_gate.py: an LVDT
+  spike): FAULT_BAD_INPUT; the sample is not used (the velocity tracker keeps its state) and
+  the law runs on the tracker's prediction instead (it coasts; holding the last command was
+  measured worse, see position_gate.py); counted on /diagnostics. Positions refused for longer
+  than ``stale_periods`` periods count as stale: vent (FAULT_POSITION_STALE).
+
+Latch (``require_rearm``, default true; ``safety.RearmLatch``). When, after the law ran, the
+Position stream had a gap (between accepted sample stamps) or the pressure sample is older (at the
+Position's stamp) than ``stale_periods`` periods, or than ``latch_after_s`` if that is longer
+(default 0: every stale vent latches, as issue 6 asks; scripts/run.sh sets 0.1 s unless the chain
+runs at real-time priority, which is opt-in; why, and why from the stamps: ``safety.RearmLatch``),
+the controller latches: FAULT_NOT_ARMED with the live stale flags, 0 Pa
+even when data comes back, until a fresh arming on ``safety/state``: armed, stamped after the latch
+(safety_node stamps a state with the time it began, so only its arm service called after the latch
+clears it, not a heartbeat). The vent itself does not wait for this (watchdog and stale checks
+above). A latched controller without a supervisor stays latched (``require_rearm:=false`` restores
+the old automatic recovery; ``latch_after_s:=0.1`` lets gaps up to 0.1 s resume by themselves).
+
+Soft limit (``soft_limit.position_m``, 45 mm: 90 % of the 25 % maximum contraction of the 0.2 m
+muscle; ``safety.SoftLimit``). A reference above it is replaced by the limit at rest, and while the
+measured contraction lies above it the law's command is capped at the nominal static pressure that
+holds the limit (eq. 5 inverted, computed once at start-up); both set FAULT_SOFT_LIMIT. Why not a
+cap that ramps down with the position (it oscillated): ``safety.SoftLimit``. Per sample it costs
+two comparisons (and the reference's evaluation at the Position's stamp, done for the state
+message anyway).
 
 After a vent or a gap in the position stream the controller restarts (PID integral, held
 direction). Parameters: ``config/smc.yaml``.
@@ -69,12 +103,19 @@ direction). Parameters: ``config/smc.yaml``.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
-from pam_graph import qos, topics
+from pam_graph import qos, stamps, topics
 from pam_graph.diagnostics import NodeDiagnostics
 from pam_graph.node_main import main_for
-from pam_graph.params import declare_bool, declare_choice, declare_float, declare_int
+from pam_graph.params import (
+    ConfigError,
+    declare_bool,
+    declare_choice,
+    declare_float,
+    declare_int,
+)
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure
 
@@ -83,12 +124,23 @@ from pam_controller.node_common import (
     declare_input_limits,
     declare_nominal,
     declare_period,
+    declare_position_gate,
     declare_velocity,
     library,
 )
 from pam_controller.nominal import NominalModel
 from pam_controller.pid import ANTI_WINDUP, PidController, PidParams
+from pam_controller.position_gate import gated_velocity_one
+from pam_controller.safety import (
+    FAULT_NOT_ARMED,
+    FAULT_SOFT_LIMIT,
+    RearmLatch,
+    SoftLimit,
+    SupervisorWatch,
+    fault_names,
+)
 from pam_controller.smc import SlidingModeController, SmcParams
+from pam_model.model import equilibrium_pressure
 from pam_msgs.msg import (
     ControllerState,
     DisturbanceEstimate,
@@ -119,6 +171,8 @@ _SMC_PARAMS = (
      0.0, 1.0),
     ("pressure_loop_gain", "-", "inner pressure loop c = P + L (P - P_meas); 0 = off", 0.0, 100.0),
     ("reference_lead_s", "s", "reference advanced by T: xd + T xd' + T^2/2 xd''; 0 = off",
+     0.0, 1.0),
+    ("state_prediction_s", "s", "measured x, x' predicted Tp ahead with the model; 0 = off",
      0.0, 1.0),
 )
 #: (name, description) of the bool SmcParams fields exposed as parameters.
@@ -161,13 +215,37 @@ class SmcNode(Node):
         self.max_abs_disturbance_n = declare_float(
             self, "input.max_abs_disturbance_n", 1.0e3, "N",
             "disturbance estimates beyond this are refused", 1.0, 1.0e6)
-        provide_service = declare_bool(self, "provide_estop_service", True,
-                                       "serve safety/set_estop here (false: a supervisor does)")
+        provide_service = declare_bool(self, "provide_estop_service", False,
+                                       "serve safety/set_estop here (false: safety_node does)")
+        require_rearm = declare_bool(
+            self, "require_rearm", True,
+            "after a stale-input vent while running, 0 Pa until re-armed (false: resume when "
+            "data is back)")
+        latch_after_s = declare_float(
+            self, "latch_after_s", 0.0, "s",
+            "measurement data missing this long while running latches (0 = any stale gap)",
+            0.0, 10.0)
+        # Observer lost (smcbndo): the fallback to eq. 20 is the paper's SMC, which with the
+        # tuned set does not hold plant C1 (sim: 30 mm RMS; graph: the muscle ran away within
+        # 0.5 s, tests/test_fault_injection.py), so the safe default is to vent and latch.
+        self.stale_estimate_vents = declare_choice(
+            self, "on_stale_estimate", "vent", ("vent", "fallback"),
+            "smcbndo without a d_hat fresher than stale_periods: vent (and latch if running) or "
+            "fall back to d_hat = 0 (eq. 20)") == "vent"
+        safety_timeout_s = declare_float(
+            self, "safety_timeout_s", 3.5, "s",
+            "no safety/state for this long, once one came: supervisor lost, vent and latch "
+            "(3 of its 1 s heartbeats + margin)", 0.05, 60.0)
         nominal = declare_nominal(self)
+        self._soft_limit = self._declare_soft_limit(nominal)
         self.velocity = declare_velocity(self, self.period_s)
+        self.position_gate = declare_position_gate(self, self.period_s)
+        self._last_used_ns: int | None = None  # stamp of the last Position the gate let through
         self.controller = self._declare_controller(nominal)
         self.use_observer = self.controller_name == ControllerState.CONTROLLER_SMCBNDO
         self.stale_ns = int(round(stale_periods * self.period_s * 1e9))
+        self._latch = RearmLatch(require_rearm, self.stale_ns, round(latch_after_s * 1e9))
+        self._supervisor = SupervisorWatch(round(safety_timeout_s * 1e9))
         # Wall-clock age of a Position beyond which it is not used (module docstring, Staleness).
         self.max_position_age_ns = 2 * self.stale_ns
         self.pressure_wait_ns = int(round(pressure_wait_s * 1e9))
@@ -189,6 +267,8 @@ class SmcNode(Node):
         self.vents = 0
         self.watchdog_vents = 0
         self.dhat_fallbacks = 0
+        self.estimate_vents = 0
+        self.soft_limit_steps = 0
         self.last_command_pa = translate.VENT_PRESSURE_PA
         self.last_flags = 0
 
@@ -209,6 +289,10 @@ class SmcNode(Node):
         self.create_subscription(SafetyState, topics.SAFETY_STATE, self._on_safety, qos.LATCHED)
         if provide_service:
             self.create_service(SetEStop, topics.ESTOP_SERVICE, self._on_set_estop)
+        # Supervisor heartbeat watchdog: one-shot in effect, reset by every SafetyState (~1 Hz),
+        # idle until the first one (no supervisor: not watched).
+        self._safety_timer = self.create_timer(safety_timeout_s, self._on_safety_timeout)
+        self._safety_timer.cancel()
         # Fires only when no Position was accepted for stale_periods periods (it is reset on each
         # one), then every stale_periods periods while none comes: no executor work while healthy.
         self._watchdog = self.create_timer(self.stale_ns * 1e-9, self._on_watchdog)
@@ -229,6 +313,18 @@ class SmcNode(Node):
                                f"max pressure {self.max_pressure_pa:.0f} Pa")
 
     # --- set-up -------------------------------------------------------------------------------
+
+    def _declare_soft_limit(self, nominal: NominalModel) -> SoftLimit:
+        limit_m = declare_float(self, "soft_limit.position_m", 0.045, "m",
+                                "references above are held here; above it the command is capped "
+                                "at the nominal holding pressure", 0.0, 0.1)
+        # The cap at the limit: the nominal static pressure that holds the mass there (eq. 5).
+        hold = equilibrium_pressure(limit_m, nominal.model_coefficients, nominal.mass_kg)
+        if not bool(hold.reachable):
+            raise ConfigError(f"parameter 'soft_limit.position_m' of node '{self.get_name()}': "
+                              f"{limit_m} m cannot be held at any pressure in the nominal model")
+        return library(self, "soft_limit", lambda: SoftLimit(
+            limit_m, min(float(hold.pressure_pa), self.max_pressure_pa)))
 
     def _declare_controller(self, nominal: NominalModel):
         smc_values = {name: declare_float(self, f"smc.{name}", getattr(SmcParams(), name), unit,
@@ -292,11 +388,33 @@ class SmcNode(Node):
         self._mon_disturbance.arrived(self._now_ns() * 1e-9)
 
     def _on_safety(self, msg: SafetyState) -> None:
+        back = self._supervisor.heard(self._now_ns())
+        self._safety_timer.reset()  # after: it then fires no earlier than the timeout
+        if back:
+            self.get_logger().warn("safety/state heard again: the supervisor is back (still "
+                                   "latched until armed)")
         was_engaged = self._estop()
         self._safety = translate.safety_input(msg)
+        if self._latch.safety_state(self._safety.estop_engaged, self._safety.armed,
+                                    stamps.to_ns(msg.header.stamp)):
+            self.get_logger().info(f"re-armed by safety/state ({self._safety.reason!r}): the "
+                                   "latch is cleared")
         if self._safety.estop_engaged and not was_engaged:
             self.get_logger().warn(f"e-stop engaged by safety/state: {self._safety.reason!r}")
             self._vent(self._now_ns())
+
+    def _on_safety_timeout(self) -> None:
+        """No safety/state for safety_timeout_s: the supervisor is lost (safety.SupervisorWatch):
+        vent now and latch, since nobody could e-stop the chain any more."""
+        now_ns = self._now_ns()
+        if not self._supervisor.check(now_ns):
+            return
+        self._safety_timer.cancel()
+        self._latch.latch(FAULT_NOT_ARMED, now_ns)
+        self.get_logger().error(
+            f"no safety/state for {self._supervisor.timeout_ns * 1e-9:g} s: supervisor lost, "
+            "venting (0 Pa); latched until armed by a supervisor again")
+        self._vent(now_ns)
 
     def _on_set_estop(self, request: SetEStop.Request,
                       response: SetEStop.Response) -> SetEStop.Response:
@@ -333,7 +451,8 @@ class SmcNode(Node):
                                                                self.stale_ns)
         return translate.SafetyConditions(
             estop=self._estop(),
-            not_armed=no_reference or (self._safety is not None and not self._safety.armed),
+            not_armed=(no_reference or self._latch.latched or self._supervisor.lost
+                       or (self._safety is not None and not self._safety.armed)),
             position_stale=translate.is_stale(
                 now_ns, position_stamp_ns,
                 self.stale_ns if position_limit_ns is None else position_limit_ns),
@@ -385,12 +504,41 @@ class SmcNode(Node):
         last = self._last_position
         if last is None or sample.stamp_ns - last.stamp_ns > self.stale_ns:
             self.velocity.reset()
+            self.position_gate.forget()
+            self._last_used_ns = None
             self._restart = True
+        # The latch judges missing data from the sample stamps (safety.RearmLatch).
+        pressure = self._pressure
+        if self._latch.observe(sample.stamp_ns - last.stamp_ns if last else 0,
+                               sample.stamp_ns - pressure.stamp_ns if pressure else 0, now_ns):
+            self.get_logger().error(
+                f"{fault_names(self._latch.latched_faults)} for over "
+                f"{self._latch.threshold_ns * 1e-9:g} s while running: latched at 0 Pa until "
+                "re-armed (safety/arm)")
         self._last_position = sample
-        velocity = float(self.velocity.update(sample.position_m)[0])
+        measured_m = sample.position_m  # the soft limit judges max(measured, prediction)
+        velocity, plausible, predicted_m = gated_velocity_one(self.position_gate, self.velocity,
+                                                              sample.position_m)
+        if plausible:
+            self._last_used_ns = sample.stamp_ns
+        else:  # an implausible sample (position_gate.py): the law coasts on the prediction
+            self._bad_input = True
+            self._mon_position.reject()
+            sample = translate.PositionSample(predicted_m, sample.stamp_ns)
 
         cond = self._conditions(now_ns, sample.stamp_ns, inputs_at_ns=sample.stamp_ns,
                                 position_limit_ns=self.max_position_age_ns)
+        if translate.is_stale(sample.stamp_ns, self._last_used_ns, self.stale_ns):
+            # Refused for longer than the stale time: no usable position, vent.
+            cond = dataclasses.replace(cond, position_stale=True)
+        if self.use_observer and self.stale_estimate_vents and self._estimate_stale(
+                sample.stamp_ns):
+            self.estimate_vents += 1
+            if self._latch.running:  # lost while the law ran: latch (a re-arm resumes)
+                self._latch.latch(FAULT_NOT_ARMED, now_ns)
+                self.get_logger().error("disturbance estimate stale while running (observer "
+                                        "lost?): latched at 0 Pa until re-armed (safety/arm)")
+            cond = dataclasses.replace(cond, not_armed=True)
         reference = self._reference
         d_hat = 0.0
         out = None
@@ -404,15 +552,29 @@ class SmcNode(Node):
                 self._restart = False
             if self.use_observer:
                 d_hat = self._latest_d_hat(sample.stamp_ns)
+            soft = self._soft_limit
+            reference_limited = soft.limits_reference(
+                translate.reference_at_stamp(reference, sample.stamp_ns)[0])
+            if reference_limited:  # the limit at rest instead (safety.SoftLimit)
+                reference = translate.ReferenceSample(soft.soft_limit_m, 0.0, 0.0,
+                                                      sample.stamp_ns)
             out = self.controller.update(translate.control_input(
                 reference, sample, velocity, self._pressure, d_hat if self.use_observer else None))
+            law_pa, soft_flag = soft.apply(float(out.pressure_pa[0]),
+                                           max(sample.position_m, measured_m))
             pressure_pa, flags = translate.safe_command(
-                float(out.pressure_pa[0]), self.max_pressure_pa, cond, bool(out.saturated[0]))
+                law_pa, self.max_pressure_pa, cond, bool(out.saturated[0]))
+            if reference_limited:
+                soft_flag = FAULT_SOFT_LIMIT
+            if soft_flag:
+                flags |= soft_flag
+                self.soft_limit_steps += 1
+            self._latch.law_ran()
         stamp_ns = self._now_ns()
         # The command first: it is what the latency budget is about.
         self._pub_command.publish(translate.pressure_command_msg(pressure_pa, stamp_ns,
                                                                  self._command_msg))
-        # The xd the law used: the reference evaluated at the Position's stamp.
+        # The xd the law used: the reference evaluated at the Position's stamp (or the soft limit).
         xd = (translate.reference_at_stamp(reference, sample.stamp_ns)[0] if reference
               else float("nan"))
         self._pub_state.publish(translate.controller_state_msg(
@@ -423,6 +585,11 @@ class SmcNode(Node):
         if out is None:
             self.vents += 1
         self.last_command_pa, self.last_flags = pressure_pa, flags
+
+    def _estimate_stale(self, at_ns: int) -> bool:
+        """True if there is no d_hat, or none fresher than ``stale_periods`` at ``at_ns``."""
+        est = self._disturbance
+        return est is None or translate.is_stale(at_ns, est.measurement_stamp_ns, self.stale_ns)
 
     def _latest_d_hat(self, at_ns: int) -> float:
         """The latest d_hat [N] (one sample old as a rule, see the module docstring); 0 if none
@@ -464,6 +631,12 @@ class SmcNode(Node):
             return f"e-stop engaged (service: {self._estop_reason!r})"
         if self._safety is not None and self._safety.estop_engaged:
             return f"e-stop engaged (safety/state: {self._safety.reason!r})"
+        if self._supervisor.lost:
+            return (f"supervisor lost: no safety/state for "
+                    f"{self._supervisor.timeout_ns * 1e-9:g} s; 0 Pa until armed again")
+        if self._latch.latched:
+            return (f"latched after {fault_names(self._latch.latched_faults)}: 0 Pa until "
+                    "re-armed (safety/arm)")
         return ""
 
     def _diag_values(self) -> dict[str, str]:
@@ -471,9 +644,16 @@ class SmcNode(Node):
                   "last command [Pa]": f"{self.last_command_pa:.0f}",
                   "last fault_flags": str(self.last_flags),
                   "commands": str(self.commands), "vents": str(self.vents),
-                  "watchdog vents": str(self.watchdog_vents)}
+                  "watchdog vents": str(self.watchdog_vents),
+                  "latches": str(self._latch.latches),
+                  "supervisor losses": str(self._supervisor.losses),
+                  "stale recoveries (within latch_after_s)": str(self._latch.recoveries),
+                  "soft limit steps": str(self.soft_limit_steps),
+                  "positions refused (implausible)": str(int(self.position_gate.refused[0])),
+                  "position gate restarts": str(int(self.position_gate.restarts[0]))}
         if self.use_observer:
             values["d_hat fallbacks to 0"] = str(self.dhat_fallbacks)
+            values["vents on a stale d_hat"] = str(self.estimate_vents)
         return values
 
 

@@ -85,6 +85,9 @@ class VelocityEstimator:
         """Restart at ``position_m`` [m] (None: at the first sample) and ``velocity_mps`` [m/s]."""
         self._x = None if position_m is None else batch_vector(position_m, self.n, "position_m")
         self._v = batch_vector(velocity_mps, self.n, "velocity_mps")
+        # Sample periods since each row's last used sample (> 1 after refused samples, see
+        # update_gated): the next prediction spans them.
+        self._age = np.ones(self.n)
 
     @property
     def velocity(self) -> np.ndarray:
@@ -95,6 +98,32 @@ class VelocityEstimator:
     def position(self) -> np.ndarray:
         """The filtered position [m], shape (N,) (NaN before the first sample)."""
         return np.full(self.n, np.nan) if self._x is None else self._x.copy()
+
+    def predicted_position(self) -> np.ndarray:
+        """The prediction ``x_hat + age dt v_hat`` [m] for the next sample, shape (N,) (NaN before
+        the first sample); ``age`` counts the periods since the row's last used sample."""
+        if self._x is None:
+            return np.full(self.n, np.nan)
+        return self._x + (self._age * self.dt_s) * self._v
+
+    def update_gated(self, position_m: np.ndarray, use: np.ndarray,
+                     restart: np.ndarray, restart_velocity_mps=0.0) -> np.ndarray:
+        """One sample [m] per row, (N,) float, with per-row decisions (bool (N,)): ``use`` - the
+        usual update over the periods since the last used sample; neither - the sample is not used
+        and the row's state stays as it is (only its age grows); ``restart`` (wins over ``use``) -
+        restart at the sample with v_hat = 0 (no derivative of the jump). Returns v_hat [m/s]."""
+        if self._x is None:
+            self._x = np.asarray(position_m, dtype=float).copy()
+            return self._v.copy()
+        span = self._age * self.dt_s
+        predicted = self._x + span * self._v
+        residual = position_m - predicted
+        x = np.where(use, predicted + self.alpha * residual, self._x)
+        v = np.where(use, self._v + (self.beta / span) * residual, self._v)
+        self._x = np.where(restart, position_m, x)
+        self._v = np.where(restart, restart_velocity_mps, v)
+        self._age = np.where(use | restart, 1.0, self._age + 1.0)
+        return self._v.copy()
 
     def update(self, position_m: ArrayLike) -> np.ndarray:
         """Take one position sample [m]; returns the velocity estimate [m/s], shape (N,)."""

@@ -137,6 +137,25 @@ def test_linear_loop_with_the_graphs_command_and_observer_delays():
     assert np.max(np.abs(got - no_delay)) > 0.1 * DX  # the delays matter at this size
 
 
+def test_linear_loop_with_the_state_prediction():
+    """SMCBNDO's state prediction (SmcParams.state_prediction_s) with the graph's delays."""
+    c = symmetric(C1)
+    nominal = NominalModel(symmetric(NOMINAL))
+    smc = SmcParams(lambda_per_s=35.0, boundary_layer_mps=7.0, f_star_fraction=0.1,
+                    f_star_floor_mps2=150.0, b_star=0.1, pressure_loop_gain=3.0,
+                    state_prediction_s=0.008)
+    op = operating_point(c, X0, 1, nominal=nominal)
+    spec = dataclasses.replace(LoopSpec.hardware(
+        observer_bandwidth_rad_s=100.0, velocity_bandwidth_hz=None, pressure_loop_gain=3.0,
+        command_delay_s=0.004, disturbance_delay_ticks=1), state_prediction_s=0.008)
+    law = SmcLaw(35.0, op.smc_gain_mps2(smc, True) / 7.0)
+    got = nonlinear_response(c, nominal, "smcbndo", True, smc=smc, a=100.0, delay_steps=4,
+                             d_lag=1, velocity_hz=None)
+    assert np.max(np.abs(got - linear_response(op, spec, law))) < 0.05 * DX
+    plain = linear_response(op, dataclasses.replace(spec, state_prediction_s=0.0), law)
+    assert np.max(np.abs(got - plain)) > 0.1 * DX  # the prediction matters at this size
+
+
 def test_operating_point_and_gain_match_the_controller_at_rest():
     nominal = NominalModel()
     op = operating_point(C1, X0, 1, nominal=nominal)

@@ -204,7 +204,7 @@ def test_watchdog_vents_without_positions(graph, smc):
 
 
 def test_estop_service_vents_until_released(graph, smc):
-    node = smc("smc")
+    node = smc("smc", provide_estop_service=True)  # without a supervisor (safety_node)
     h = graph.harness
     assert graph.spin_until(lambda: h.estop.service_is_ready())
     future = h.estop.call_async(SetEStop.Request(engage=True, reason="test"))
@@ -242,8 +242,24 @@ def test_bad_position_is_refused_counted_and_flagged(graph, smc):
     assert "rejected" in "".join(v.key for v in node.diagnostics.status().values)
 
 
-def test_smcbndo_uses_the_latest_estimate(graph, smc):
+def test_smcbndo_without_an_estimate_vents_by_default(graph, smc):
+    """on_stale_estimate: vent (default): no d_hat yet -> 0 Pa, FAULT_NOT_ARMED, counted; the law
+    runs once an estimate fresher than stale_periods comes."""
     node = smc("smcbndo")
+    h = graph.harness
+    assert graph.connected(h.pub_disturbance)
+    first = _state_for(graph, _feed(graph, node))
+    assert first.pressure_pa == 0.0 and first.fault_flags & F.FAULT_NOT_ARMED
+    assert node.estimate_vents >= 1
+    stamp = _feed(graph, node)
+    h.pub_disturbance.publish(translate.disturbance_estimate_msg(2.5, 0.0, 0.0, h.now_ns(), stamp))
+    assert graph.spin_until(lambda: node._mon_disturbance.count == 1)
+    state = _state_for(graph, _feed(graph, node))
+    assert not state.fault_flags & F.FAULT_NOT_ARMED and state.disturbance_estimate_n == 2.5
+
+
+def test_smcbndo_uses_the_latest_estimate(graph, smc):
+    node = smc("smcbndo", on_stale_estimate="fallback")
     h = graph.harness
     assert graph.connected(h.pub_disturbance)
     stamp = _feed(graph, node)

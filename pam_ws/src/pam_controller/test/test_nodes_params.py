@@ -17,12 +17,13 @@ from pam_controller.observer_node import ObserverNode
 from pam_controller.pid import PidParams
 from pam_controller.recorder_node import RecorderNode
 from pam_controller.reference_node import ReferenceNode
+from pam_controller.safety_node import SafetyNode
 from pam_controller.smc import SmcParams
 from pam_controller.smc_node import CONTROLLERS, NODE_MANAGED_FIELDS, SmcNode
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
 NODES = {"observer": ObserverNode, "smc": SmcNode, "reference": ReferenceNode,
-         "recorder": RecorderNode}
+         "recorder": RecorderNode, "safety": SafetyNode}
 
 
 @pytest.fixture
@@ -113,10 +114,13 @@ def test_yaml_values_are_the_code_defaults(name, context, tmp_path):
     ("smc", "pid.anti_windup", "clamp", "pid.anti_windup"),
     ("smc", "stale_periods", 0, "stale_periods"),
     ("smc", "model.mass_kg", "heavy", "model.mass_kg"),
+    ("smc", "soft_limit.position_m", 0.09, "soft_limit.position_m"),  # no pressure holds it
+    ("safety", "heartbeat_period_s", 0.0, "heartbeat_period_s"),
     ("reference", "scenario", "zigzag", "scenario"),
     ("reference", "amplitude_m", 0.2, "amplitude_m"),
     ("recorder", "storage", "zip", "storage"),
     ("recorder", "topics", ["all", "/x"], "topics"),
+    ("recorder", "flush_period_s", 0.0, "flush_period_s"),
 ])
 def test_bad_parameter_raises_config_error_naming_it(name, param, value, match, context, tmp_path):
     with pytest.raises(ConfigError, match=match.replace(".", r"\.")):

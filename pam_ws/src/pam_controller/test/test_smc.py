@@ -278,6 +278,7 @@ def test_sliding_variable_reaches_the_boundary_layer_in_finite_time_and_stays():
 def test_125hz_options_default_off():
     p = SmcParams()
     assert (p.pressure_loop_gain, p.reference_lead_s, p.break_aware) == (0.0, 0.0, False)
+    assert p.state_prediction_s == 0.0
 
 
 def test_pressure_loop_commands_target_plus_gain_times_pressure_error():
@@ -304,6 +305,27 @@ def test_reference_lead_is_the_law_at_the_advanced_reference():
     plain = SlidingModeController(SmcParams(), NominalModel(NOMINAL), 64,
                                   use_observer=True).update(advanced)
     np.testing.assert_allclose(led.pressure_pa, plain.pressure_pa, rtol=1e-12)
+
+
+def test_state_prediction_is_the_law_at_the_model_predicted_state():
+    """Tp ahead with a = f_hat + b_hat P_meas + d_hat / M on the measured pressure's branch."""
+    rng = np.random.default_rng(RNG_SEED + 23)
+    n, tp = 64, 0.008
+    inp = random_inputs(rng, n)
+    nominal = NominalModel(NOMINAL)
+    predicted = SlidingModeController(SmcParams(state_prediction_s=tp), nominal, n,
+                                      use_observer=True).update(inp)
+    x, v = inp.position_m, inp.velocity_mps
+    acc = (nominal.acceleration(x, v, inp.pressure_pa, np.sign(v))
+           + inp.disturbance_n / nominal.mass_kg)
+    ahead = dataclasses.replace(inp, position_m=x + tp * v + 0.5 * tp**2 * acc,
+                                velocity_mps=v + tp * acc)
+    plain = SlidingModeController(SmcParams(), nominal, n, use_observer=True).update(ahead)
+    same = np.sign(ahead.velocity_mps) == np.sign(v)  # the direction comes from the measured x'
+    assert same.sum() > n // 2
+    np.testing.assert_allclose(predicted.pressure_pa[same], plain.pressure_pa[same], rtol=1e-12)
+    off = SlidingModeController(SmcParams(), nominal, n, use_observer=True).update(inp)
+    assert np.all(np.abs(off.error_m - predicted.error_m) > 0.0)
 
 
 def test_break_aware_changes_nothing_away_from_the_break():

@@ -5,8 +5,12 @@
 /**:
   ros__parameters:
     rate_hz: 250.0                  # [Hz] publish rate of sim/muscle_pressure (CPU vs. accuracy: epv_node.py)
-    max_pressure_pa: 400000.0       # [Pa] commands are clipped to [0, this] (muscle pressure limit)
+    max_pressure_pa: 450000.0       # [Pa] commands are clipped to [0, this]: the muscle's rated
+                                    # pressure, the last line (docs/SAFETY.md, Limits); no controller
+                                    # setting raises it
     command_timeout_s: 0.1          # [s] vent (command 0) after this long without a valid command
+    safety_timeout_s: 3.5           # [s] vent and ignore commands after this long without safety/state
+                                    # (once one came: supervisor lost) until one arrives again
     expected_command_rate_hz: 125.0 # [Hz] command rate checked by /diagnostics (0 = not checked)
     delay_s: 0.0                    # [s] transport delay between a command's arrival and its effect
     time_constant_s: 0.04           # [s] first-order lag of the muscle pressure

@@ -28,6 +28,18 @@ Safety (defense in depth behind the controller's limits): commands are clipped t
 when no good command arrived for ``command_timeout_s`` the valve vents (command 0) until commands
 come back. Before the first command it vents as well.
 
+E-stop (the second, independent line behind the controller): the node subscribes ``safety/state``
+(pam_msgs/SafetyState, ``qos.LATCHED``, so an e-stop engaged before it started still reaches it).
+When ``estop_engaged`` turns true it vents at once (command 0 Pa from that instant, queued commands
+dropped) and then ignores every pressure command (counted) until a state with the e-stop released
+arrives; after that it follows commands again (the controller stays vented until armed). So a
+buggy controller cannot pressurise an e-stopped muscle.
+
+Supervisor loss: once a SafetyState has arrived, none for ``safety_timeout_s`` (3.5 s: 3 of
+safety_node's 1 s heartbeats + margin) means the supervisor is gone and nobody could e-stop the
+chain: the valve vents and ignores commands (counted) until a SafetyState arrives again. A timer
+reset by each SafetyState, not per-sample work; without a supervisor in the graph it never runs.
+
 Faults (runtime parameters): ``fault_stuck`` freezes the muscle pressure, ``fault_slow_factor``
 multiplies the time constant (the model's own fault switches).
 """
@@ -48,7 +60,7 @@ from pam_hw_sim.common import config_error, guarded_callback, now_ns
 from pam_hw_sim.faults import FaultParam, active_faults, declare_faults, fault_updates
 from pam_hw_sim.translate import BadInputError, fluid_pressure_msg, pressure_command_to_pa
 from pam_model.hardware import HardwareParamError, ProportionalValve, ValveParams
-from pam_msgs.msg import PressureCommand
+from pam_msgs.msg import PressureCommand, SafetyState
 
 NODE_NAME = "epv"
 
@@ -68,13 +80,17 @@ class EpvNode(Node):
                                      "rate at which the muscle pressure is published", 10.0, 2000.0,
                                      read_only=True)
         self.max_pressure_pa = declare_float(
-            self, "max_pressure_pa", 4.0e5, "Pa",
+            self, "max_pressure_pa", 4.5e5, "Pa",
             "commands are clipped to [0, this] gauge (muscle pressure limit)", 0.0, 1.0e6,
             read_only=True)
         self.command_timeout_s = declare_float(
             self, "command_timeout_s", 0.1, "s",
             "vent (command 0) when no valid command arrived for this long", 0.001, 10.0,
             read_only=True)
+        self.safety_timeout_s = declare_float(
+            self, "safety_timeout_s", 3.5, "s",
+            "no safety/state for this long (once one came): vent and ignore commands until one "
+            "arrives", 0.05, 60.0, read_only=True)
         expected_hz = declare_float(self, "expected_command_rate_hz", 125.0, "Hz",
                                     "command rate expected by /diagnostics (0 = not checked)",
                                     0.0, 10000.0, read_only=True)
@@ -108,6 +124,12 @@ class EpvNode(Node):
         self._last_good_ns: int | None = None
         self.clamped = 0
         self.timeouts = 0
+        self.estop_engaged = False
+        self.estop_ignored = 0  # commands ignored while the e-stop is engaged
+        self.supervisor_lost = False  # no safety/state for safety_timeout_s (once one came)
+        self.supervisor_losses = 0
+        self.lost_ignored = 0  # commands ignored while the supervisor is lost
+        self._safety_heard_ns: int | None = None
 
         self._diag = NodeDiagnostics(self, "pam_hw_sim/epv", extra=self._diag_values)
         self._cmd_mon = self._diag.monitor(topics.PRESSURE_COMMAND, expected_hz,
@@ -117,8 +139,12 @@ class EpvNode(Node):
         self._pub = self.create_publisher(FluidPressure, topics.SIM_MUSCLE_PRESSURE, qos.STREAM)
         self.create_subscription(PressureCommand, topics.PRESSURE_COMMAND, self._on_command,
                                  qos.STREAM)
+        self.create_subscription(SafetyState, topics.SAFETY_STATE, self._on_safety, qos.LATCHED)
         self.add_on_set_parameters_callback(guarded_callback(self._apply_parameters))
         self._timer = self.create_timer(1.0 / self.rate_hz, self._tick)
+        # Reset by every SafetyState; idle until the first one.
+        self._safety_timer = self.create_timer(self.safety_timeout_s, self._on_safety_timeout)
+        self._safety_timer.cancel()
         self.get_logger().info(
             f"EPV at {self.rate_hz:g} Hz, tau {params['time_constant_s']:g} s, commands clipped "
             f"to [0, {self.max_pressure_pa:g}] Pa, vent after {self.command_timeout_s:g} s "
@@ -140,7 +166,51 @@ class EpvNode(Node):
         self._step_to(t_ns)
 
     # --- callbacks ---------------------------------------------------------------------------
+    def _vent_now(self, now: int) -> None:
+        """From ``now`` [ns] on: command 0 Pa, queued commands dropped."""
+        self._queue.clear()
+        self._step_to(now)
+        self._command_pa = 0.0
+
+    def _on_safety(self, msg: SafetyState) -> None:
+        self._safety_heard_ns = now_ns(self)
+        self._safety_timer.reset()  # after: it then fires no earlier than the timeout
+        if self.supervisor_lost:
+            self.supervisor_lost = False
+            self.get_logger().info("safety/state heard again: commands followed again")
+        engaged = bool(msg.estop_engaged)
+        if engaged == self.estop_engaged:
+            return
+        self.estop_engaged = engaged
+        if engaged:
+            self._vent_now(now_ns(self))
+            self._venting = True  # already vented: the command timeout has nothing to add
+            self.get_logger().warn(f"e-stop engaged ({msg.reason!r}): venting, commands ignored")
+        else:
+            self.get_logger().info(f"e-stop released ({msg.reason!r}): commands followed again")
+
+    def _on_safety_timeout(self) -> None:
+        """No safety/state for safety_timeout_s: the supervisor is lost; vent, ignore commands."""
+        now = now_ns(self)
+        heard = self._safety_heard_ns
+        if (self.supervisor_lost or heard is None
+                or now - heard < round(self.safety_timeout_s * 1e9)):
+            return
+        self._safety_timer.cancel()
+        self.supervisor_lost = True
+        self.supervisor_losses += 1
+        self._vent_now(now)
+        self._venting = True
+        self.get_logger().error(f"no safety/state for {self.safety_timeout_s:g} s: supervisor "
+                                "lost, venting and ignoring commands until it is back")
+
     def _on_command(self, msg: PressureCommand) -> None:
+        if self.estop_engaged:
+            self.estop_ignored += 1
+            return
+        if self.supervisor_lost:
+            self.lost_ignored += 1
+            return
         now = now_ns(self)
         try:
             command = pressure_command_to_pa(msg, self.max_pressure_pa)
@@ -164,9 +234,7 @@ class EpvNode(Node):
                 and now - self._last_good_ns > self._timeout_ns):
             self._venting = True
             self.timeouts += 1
-            self._queue.clear()
-            self._step_to(now)
-            self._command_pa = 0.0
+            self._vent_now(now)
             self.get_logger().warn(f"no valid pressure command for {self.command_timeout_s:g} s: "
                                    "venting")
         self._advance(now)
@@ -188,6 +256,11 @@ class EpvNode(Node):
             "venting": str(self._venting),
             "commands clamped": str(self.clamped),
             "command timeouts": str(self.timeouts),
+            "e-stop engaged": str(self.estop_engaged),
+            "commands ignored (e-stop)": str(self.estop_ignored),
+            "supervisor lost": str(self.supervisor_lost),
+            "supervisor losses": str(self.supervisor_losses),
+            "commands ignored (supervisor lost)": str(self.lost_ignored),
             "injected faults": active_faults(FAULTS, self._faults),
         }
 

@@ -17,6 +17,12 @@ bundled Jazzy typestore, and failing that from ``share/<pkg>/msg/<Type>.msg`` fi
 computed by rosbags from the definition; ``test_bag_io`` checks it against what rclpy reports for
 a live publisher.
 
+Crash safety (:mod:`pam_model.bag_durable`): a writer holds a lock on the bag directory, writes a
+provisional metadata.yaml at open, and :meth:`BagWriter.flush` puts what it was given into the file
+(the recorder calls it periodically), so a writer killed with SIGKILL leaves a bag that
+``scripts/bag_repair`` (:mod:`pam_model.bag_repair`) completes up to the last flush. The readers
+here raise :class:`BagIncompleteError` for such a bag instead of failing on its missing index.
+
 Reading (:func:`read_topics`) uses the definitions stored in the bag (rosbags ``AnyReader``, which
 also checks each stored hash against its stored definition), so an old bag stays readable after a
 message grows a field.
@@ -48,6 +54,8 @@ from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterEr
 from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.msg import denormalize_msgtype
 
+from pam_model import bag_durable
+
 #: Storage plugins a bag can be written with; the first is the default.
 STORAGES = ("mcap", "sqlite3")
 #: rosbag2 metadata version written (ROS 2 Jazzy's).
@@ -73,6 +81,11 @@ class BagNotFoundError(BagError, FileNotFoundError):
 
 class NotABagError(BagError):
     """The path exists but is not a readable rosbag2 bag."""
+
+
+class BagIncompleteError(NotABagError):
+    """The bag was not closed: its writer is still running or died (SIGKILL); the message says
+    which, and that ``scripts/bag_repair`` completes a bag whose writer died."""
 
 
 class TopicNotFoundError(BagError, LookupError):
@@ -277,6 +290,8 @@ class BagWriter:
 
     ``storage``: ``"mcap"`` (default) or ``"sqlite3"``. Use as a context manager or call
     :meth:`close`; only a closed bag has its metadata.yaml and index: close it on every exit path.
+    Until then the bag has a provisional metadata.yaml, and what :meth:`flush` put into the file
+    survives the death of the process (:mod:`pam_model.bag_durable`).
     """
 
     def __init__(self, path: Path | str, storage: str = "mcap", *,
@@ -295,6 +310,15 @@ class BagWriter:
                 self._writer.set_custom_data(str(key), str(value))
             self._writer.open()
         except (WriterError, OSError) as exc:
+            raise BagError(f"bag {self.path}: cannot create: {exc}") from None
+        try:
+            self._lock = bag_durable.lock_bag(self.path)
+            bag_durable.write_provisional_metadata(
+                self.path, storage, self._writer.storage.path.name, BAG_VERSION,
+                self._writer.custom_data)
+            self.flush()  # the MCAP magic and header: a file a killed writer leaves is one
+        except OSError as exc:
+            self._writer.abort()
             raise BagError(f"bag {self.path}: cannot create: {exc}") from None
 
     @classmethod
@@ -367,11 +391,19 @@ class BagWriter:
         """The rosbags dataclass of ``msgtype``, e.g. ``message_class('pam_msgs/msg/Position')``."""
         return self.definitions.message_class(msgtype)
 
+    def flush(self) -> None:
+        """Put every message written so far into the file (MCAP: close the current chunk and
+        flush; sqlite3: commit), so that it survives the death of this process."""
+        bag_durable.flush_storage(self._require_open())
+
     def close(self) -> None:
         """Write the index and metadata.yaml; later calls do nothing."""
         writer, self._writer = self._writer, None
         if writer is not None:
-            writer.close()
+            try:
+                writer.close()
+            finally:
+                bag_durable.unlock_bag(self._lock)
 
     def _require_open(self) -> Writer:
         if self._writer is None:
@@ -383,16 +415,28 @@ class BagWriter:
 # Reading
 
 
-def _bag_dir(bag_path: Path | str) -> Path:
-    """The bag directory for a bag directory or a file inside one; raises the module's errors."""
+def bag_directory(bag_path: Path | str) -> Path:
+    """The bag directory for a bag directory or a file inside one, checked to be a closed bag;
+    raises the module's errors (:class:`BagIncompleteError` for a bag that was not closed)."""
     path = Path(bag_path)
     if not path.exists():
         raise BagNotFoundError(f"bag {path}: no such file or directory")
-    if path.is_file() and (path.parent / "metadata.yaml").is_file():
+    if path.is_file() and ((path.parent / "metadata.yaml").is_file()
+                           or path.suffix in bag_durable.STORAGE_SUFFIXES):
         path = path.parent
+    state = bag_durable.bag_state(path) if path.is_dir() else "none"
+    if state == "recording":
+        raise BagIncompleteError(f"bag {path}: incomplete: still being recorded (its writer "
+                                 "has not closed it yet)")
+    if state == "incomplete":
+        raise BagIncompleteError(f"bag {path}: incomplete: run scripts/bag_repair {path} (its "
+                                 "writer did not close it: killed?)")
     if not (path / "metadata.yaml").is_file():
         raise NotABagError(f"bag {path}: not a rosbag2 bag (no metadata.yaml)")
     return path
+
+
+_bag_dir = bag_directory
 
 
 @dataclass(frozen=True)
@@ -606,8 +650,9 @@ def read_topics(bag_path: Path | str, topics: Sequence[str],
 
 
 __all__ = [
-    "BAG_VERSION", "RECEIVE_TIME", "STORAGES", "BagError", "BagNotFoundError", "BagSummary",
+    "BAG_VERSION", "RECEIVE_TIME", "STORAGES", "BagError", "BagIncompleteError",
+    "BagNotFoundError", "BagSummary",
     "BagWriter", "MessageDefinitions", "NotABagError", "TopicNotFoundError", "TopicSummary",
-    "bag_summary", "default_search_roots", "make_qos", "read_topics",
+    "bag_directory", "bag_summary", "default_search_roots", "make_qos", "read_topics",
     "topic_fields",
 ]

@@ -8,11 +8,28 @@ selects rclpy's ``EventsExecutor`` (``rclpy.experimental``, C++), which ``script
 SingleThreadedExecutor rebuilds its wait set in Python for every callback, which was 60-85 % of each
 125 Hz node's CPU (py-spy); with the EventsExecutor the whole graph needs about half the CPU and
 its latency halves (``scripts/bench_graph.py``).
+
+Real-time priority (``PAM_RT_PRIORITY=N`` in the environment, 1..98; scripts/run.sh sets it for
+the chain nodes where the kernel allows it): :func:`apply_realtime_priority` puts *only the
+executor's threads* under SCHED_FIFO at priority N: the thread that spins the node, and the
+EventsExecutor's timer thread, created after it. It is applied once the node exists, so the
+middleware's own threads (Fast DDS's receive, event and asynchronous-writer threads, created with
+the node's participant) keep the normal policy. Why not the whole process (``chrt``, tried first):
+under SCHED_FIFO a Fast DDS writer thread busy-waited on a loaded 2-core machine, two such nodes
+took both cores at real-time priority and everything else starved for half an hour. The executor
+threads only ever block on events and timers.
+
+Garbage collector: once the node is built, :func:`freeze_startup_objects` moves every object that
+exists (modules, numpy, rclpy, the node) into the collector's permanent generation. A full (gen-2)
+collection otherwise scans all of them: 90-130 ms in a controller process on this machine, a stall
+far longer than the 24 ms a control loop may skip. After the freeze a full collection scans only
+what the run allocated since (well under 1 ms), and cyclic garbage is still collected.
 """
 
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -46,6 +63,38 @@ def make_executor() -> Executor:
     return SingleThreadedExecutor()
 
 
+#: Environment variable: SCHED_FIFO priority of the executor threads (unset/empty/"off": none).
+RT_PRIORITY_ENV = "PAM_RT_PRIORITY"
+
+
+def apply_realtime_priority() -> int | None:
+    """SCHED_FIFO at ``$PAM_RT_PRIORITY`` for the calling thread (and threads it creates later);
+    returns the priority, or None when not asked. A bad value or a refusal by the kernel is a
+    configuration error (the run asked for real time and would silently not get it)."""
+    value = os.environ.get(RT_PRIORITY_ENV, "").strip()
+    if value in ("", "off"):
+        return None
+    try:
+        priority = int(value)
+    except ValueError:
+        priority = 0
+    if not 1 <= priority <= 98:
+        raise ConfigError(f"environment variable {RT_PRIORITY_ENV}={value!r}; valid: off, 1..98")
+    try:
+        # pid 0 = the calling thread only (Linux): the middleware's threads keep their policy.
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        raise ConfigError(f"{RT_PRIORITY_ENV}={priority}: SCHED_FIFO refused ({exc}); needs "
+                          "CAP_SYS_NICE or an rtprio limit") from None
+    return priority
+
+
+def freeze_startup_objects() -> None:
+    """Collect once, then exempt every surviving object from later collections (``gc.freeze``)."""
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -> int:
     """Create the node, spin it until shutdown, then call its ``close()`` (if any) and clean up.
 
@@ -60,9 +109,11 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     code = EXIT_OK
     try:
         node = make_node()
+        apply_realtime_priority()  # before the executor: its timer thread inherits it
         executor = make_executor()
         counts = count_publishes(node)
         executor.add_node(node)
+        freeze_startup_objects()
         # spin_once in a loop, not spin(): the EventsExecutor's spin() does not return on SIGINT.
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)

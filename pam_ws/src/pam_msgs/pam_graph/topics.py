@@ -32,10 +32,14 @@ SIM_LOAD_COMMAND = "sim/load_command"
 #: pam_msgs/ExperimentMarker: identification segment markers.
 EXPERIMENT_MARKER = "experiment/marker"
 
-#: pam_msgs/SafetyState, latched: e-stop / armed state of the chain.
+#: pam_msgs/SafetyState, latched: e-stop / armed state of the chain (safety_node, on every change
+#: and as a 1 Hz heartbeat).
 SAFETY_STATE = "safety/state"
 #: pam_msgs/SetEStop service: engage (vent at once, keep venting) or release the e-stop.
 ESTOP_SERVICE = "safety/set_estop"
+#: std_srvs/Trigger service of the safety supervisor: arm (or re-arm after a latched fault) the
+#: chain; refused while the e-stop is engaged or the controller reports stale inputs.
+ARM_SERVICE = "safety/arm"
 
 #: diagnostic_msgs/DiagnosticArray, absolute by ROS convention, 1 Hz.
 DIAGNOSTICS = "/diagnostics"

@@ -28,7 +28,8 @@ The laws, linearised (``e = x`` as the reference is the operating point):
 * PID: ``c = P_ff'(xd) xd + kp (xd - x) + I - kd v``, ``I <- I + ki dt (xd - x)``;
 * options of both (:mod:`pam_controller.pressure_loop`, :mod:`pam_controller.smc`): the inner
   pressure loop ``c <- c + L (c - P_meas)`` and the reference lead ``xd <- xd + T xd' + T^2/2
-  xd''``, ``xd' <- xd' + T xd''``.
+  xd''``, ``xd' <- xd' + T xd''``; SMC's state prediction ``x <- x + Tp x' + Tp^2/2 a``,
+  ``x' <- x' + Tp a``, ``a = -K_hat/M x - B_hat/M x' + b_hat P_meas + d_hat/M``.
 
 The loop is found by applying one tick to the unit vectors of the state and of the inputs
 (:data:`INPUTS`: reference, a force on the mass, sensor noise; the tick is linear), for a whole
@@ -73,6 +74,7 @@ class LoopSpec:
     observer_pressure_held: bool = True
     pressure_loop_gain: float = 0.0
     reference_lead_s: float = 0.0
+    state_prediction_s: float = 0.0  # SMC's Tp [s] (pam_controller.smc)
     command_delay_s: float = 0.0
     disturbance_delay_ticks: int = 0
 
@@ -279,6 +281,10 @@ def _tick(op: OperatingPoint, spec: LoopSpec, kind: str, gains: tuple[np.ndarray
                 d_hat = chain[lag]
         else:
             d_hat = 0.0
+        tp = spec.state_prediction_s
+        if tp:  # the law's state predicted Tp ahead with the model (pam_controller.smc)
+            acc = -kh * xm - bh * vm + (0.0 if pm is None else gh * pm) + d_hat / M
+            xm, vm = xm + tp * vm + 0.5 * tp * tp * acc, vm + tp * acc
         e, de = xm - xd, vm - vd
         # b_hat c = -f_hat + xd'' - lambda e' - (k/Gamma) s - d_hat/M, linearised (eqs. 20, 31).
         c = (kh * xm + bh * vm + ad - lam * de - gr * (de + lam * e) - d_hat / M) / gh

@@ -7,7 +7,10 @@ at t_j = j T_c:
 
 1. sample: ideal mode - the true x, x' and muscle pressure; hardware mode - ``LvdtSensor`` x (a
    dropped sample holds the last one), ``PressureSensor`` P, and x' from ``VelocityEstimator`` on
-   the sampled x;
+   the sampled x behind the plausibility gate (:mod:`pam_controller.position_gate`, as smc_node
+   and observer_node): a refused sample is not used - the tracker keeps its state and the
+   observer and the law get the tracker's prediction ``x_hat + age dt v_hat`` and ``v_hat``
+   instead (coasting, as smc_node);
 2. SMCBNDO only: ``NonlinearDisturbanceObserver.update(x, x', P_measured)`` -> d_hat (eq. 30);
 3. ``controller.update(ControlInput(xd, xd', xd'', x, x', P, d_hat))`` -> P_cmd, held until t_{j+1};
 4. ``ratio`` plant steps: hardware mode - ``ProportionalValve.step(P_cmd)`` gives the muscle
@@ -45,6 +48,12 @@ import numpy as np
 
 from pam_controller.interfaces import ControlInput, Controller
 from pam_controller.observer import NonlinearDisturbanceObserver
+from pam_controller.position_gate import (
+    DEFAULT_MAX_ACCELERATION_MPS2,
+    DEFAULT_MAX_CONSECUTIVE,
+    PositionGate,
+    gated_velocity,
+)
 from pam_controller.sim.controllers import ControllerSpec, build
 from pam_controller.sim.metrics import BatchMetrics, MetricsAccumulator
 from pam_controller.sim.scenarios import Reference
@@ -142,6 +151,10 @@ class SimulationResult:
     gain_mps2: np.ndarray | None = None
     saturated: np.ndarray | None = None
     k_branch: np.ndarray | None = None
+    #: Position samples refused / tracker restarts by the plausibility gate, per plant (N,)
+    #: (hardware mode; None in ideal mode).
+    gate_refused: np.ndarray | None = None
+    gate_restarts: np.ndarray | None = None
 
 
 _PLANT_SIGNALS = (
@@ -181,6 +194,8 @@ def simulate(
     command_delay_s: float = 0.0,
     disturbance_delay_ticks: int = 0,
     seed: int | None = 0,
+    gate_max_acceleration_mps2: float = DEFAULT_MAX_ACCELERATION_MPS2,
+    gate_max_consecutive: int = DEFAULT_MAX_CONSECUTIVE,
     record: str = "full",
     progress: Callable[[float], None] | None = None,
 ) -> SimulationResult:
@@ -197,6 +212,9 @@ def simulate(
     disturbance_delay_ticks: n >= 0, SMCBNDO uses the d_hat of n ticks before (module docstring).
         seed: sensor noise (LVDT and pressure sensor get independent child streams; per-row
         streams, see ``pam_model.hardware._streams``).
+    gate_max_acceleration_mps2: the position gate's plausible acceleration [m/s^2] (hardware
+        mode; ``math.inf`` = no gate); gate_max_consecutive: refusals in a row before it
+        restarts the tracker [-] (``pam_controller.position_gate``; smc_node's defaults).
     record: ``"full"`` or ``"none"`` (module docstring). progress: called with the fraction done
         (0..1) about every 5 % of the run.
     """
@@ -265,6 +283,8 @@ def simulate(
         )
         velocity = VelocityEstimator(dt_c, n, bandwidth_hz=velocity_bw)
         velocity.reset(position_m=0.0, velocity_mps=0.0)
+        gate = PositionGate(dt_c, gate_max_acceleration_mps2,
+                            max_consecutive=gate_max_consecutive, n=n)
         # Per-step valve.step only when a delay queue or a fault needs it (see valve_trajectory).
         slow_valve = hardware.valve.delay_steps > 0 or bool(valve.faults.active().any())
         if slow_valve and hardware.valve.delay_steps > 0 and delay.split_fraction > 0.0:
@@ -297,6 +317,7 @@ def simulate(
             k0 = j * ratio
             if ideal:
                 xm, pm, vm = x, muscle, v
+                x_used = xm
             else:
                 # A diverged plant (inf/NaN, already flagged by the metrics) must not stop the
                 # sensors of the others, which refuse non-finite input: it reads as 0.
@@ -304,12 +325,14 @@ def simulate(
                 xm = np.where(np.isnan(xm), last_xm, xm)  # dropout: hold the last sample
                 last_xm = xm
                 pm = psensor.measure(_finite(muscle), dt_s=dt_c)
-                vm = velocity.update(xm)
-            d_hat = obs.update(xm, vm, pm) if obs is not None else None
+                predicted = velocity.predicted_position()
+                vm, accepted = gated_velocity(gate, velocity, xm)
+                x_used = np.where(accepted, xm, predicted)  # a refused sample reaches nothing
+            d_hat = obs.update(x_used, vm, pm) if obs is not None else None
             if d_hat is not None and d_hat_queue:
                 d_hat_queue.append(d_hat)
                 d_hat = d_hat_queue.pop(0)
-            out = ctrl.update(ControlInput(xd[k0], vd[k0], ad[k0], xm, vm, pm, d_hat))
+            out = ctrl.update(ControlInput(xd[k0], vd[k0], ad[k0], x_used, vm, pm, d_hat))
             command = out.pressure_pa
             b = j - j_block
             commands[:, b] = command
@@ -357,6 +380,8 @@ def simulate(
     )
     if rec is not None:
         rec.fill(result, t, xd, t[::ratio][:n_ticks])
+    if not ideal:
+        result.gate_refused, result.gate_restarts = gate.refused.copy(), gate.restarts.copy()
     return result
 
 

@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pam_model.bag_durable import bag_state
 from pam_model.identification import cli as offline_cli
 from pam_model.identification.offline import STROKE_LIMITS_M
 from pam_model.identification.protocol import (
@@ -386,7 +387,7 @@ def run_graph(args) -> int:
     if failed:
         log(f"ERROR: nodes that did not exit cleanly: {', '.join(failed)} (logs in {log_dir})")
         status = EXIT_FAILED
-    if not (out / "metadata.yaml").is_file():
+    if bag_state(out) != "complete":  # a provisional metadata.yaml exists while recording
         log(f"ERROR: no closed bag at {out}")
         return EXIT_FAILED if status == EXIT_OK else status
     if interrupted["flag"]:

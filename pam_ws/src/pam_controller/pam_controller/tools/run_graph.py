@@ -2,7 +2,7 @@
 
     python -m pam_controller.tools.run_graph plan --scenario S --controller C --plant P
     python -m pam_controller.tools.run_graph wait --namespaces /thumb[,/fingers]
-                   [--phases graph,reference] [--observer] [--timeout S]
+                   [--phases graph,reference,arm] [--observer] [--timeout S]
 
 ``plan`` prints bash assignments (``eval``-ed by run.sh): for each node an array ``OVR_<node>`` of
 ``-p name:=value`` overrides that make the graph run what ``scripts/simulate --rate 125`` (hardware
@@ -19,12 +19,21 @@ several seconds):
 
 * ``graph``: in every namespace a ``controller_state`` whose ``measurement_stamp`` is set (a
   Position went through the chain sensor -> controller), with ``--observer`` also a
-  ``disturbance_estimate``, and the recorder subscribed to every topic of the namespaces that has a
-  publisher and to ``/diagnostics``; then it prints ``graph`` (run.sh starts the reference nodes);
+  ``disturbance_estimate``, a ``safety/state`` (the supervisor is up), and the recorder
+  subscribed to every topic of the namespaces that has a publisher and to ``/diagnostics``; then
+  it prints ``graph`` (run.sh starts the reference nodes);
 * ``reference``: a ``reference`` message in every namespace and the recorder subscribed to it; then
-  it prints ``reference <stamp of the first reference message> <now>`` [s since the epoch].
+  it prints ``reference <stamp of the first reference message> <now>`` [s since the epoch];
+* ``arm``: calls ``safety/arm`` (std_srvs/Trigger) of every namespace's supervisor (already during
+  the ``reference`` phase, as soon as every reference node publishes), again every 0.2 s while it
+  is refused (inputs stale for a moment); prints ``arm`` once every chain is armed. The run is the
+  deliberate arming step (safety_node.py): the scenario needs no manual one. Arming only now,
+  after every node (the reference nodes last) has started, keeps the CPU burst of those start-ups
+  from latching a chain that is already running: with two chains the second reference node's
+  start-up starved the first chain's simulated plant for 0.33 s, a real position dropout for
+  its controller (safety.RearmLatch).
 
-One process for both phases saves a second interpreter start-up. On a timeout (``--timeout`` per
+One process for all phases saves a second interpreter start-up. On a timeout (``--timeout`` per
 phase) it says on stderr what is missing and exits with 1.
 """
 
@@ -42,7 +51,8 @@ from pathlib import Path
 EXIT_OK, EXIT_TIMEOUT, EXIT_USAGE = 0, 1, 2
 
 #: Nodes of one actuator chain (their names as the node files set them).
-CHAIN_NODES = ("plant", "epv", "lvdt", "pressure_sensor", "observer", "controller", "reference")
+CHAIN_NODES = ("plant", "epv", "lvdt", "pressure_sensor", "observer", "safety", "controller",
+               "reference")
 RECORDER = "recorder"
 
 # Hardware-model fields that the simulated-hardware nodes declare as parameters of the same name.
@@ -53,7 +63,7 @@ _HARDWARE_PARAMS = {
                         ("noise_std_pa", "resolution_pa", "range_min_pa", "range_max_pa")),
 }
 #: epv_node's default command clip [Pa] (epv_node.yaml).
-EPV_MAX_PRESSURE_PA = 400.0e3
+EPV_MAX_PRESSURE_PA = 450.0e3
 
 #: Controller fields set by the node itself (from its own parameters), not as smc.* / pid.*.
 _NODE_OWN_FIELDS = ("min_pressure_pa", "max_pressure_pa", "dt_s")
@@ -137,12 +147,11 @@ def plan(scenario: str, controller: str, plant: str) -> dict[str, object]:
     ctrl.update(_controller_overrides(group, params, warnings))
     ctrl["max_pressure_pa"] = float(params.max_pressure_pa)
     if params.max_pressure_pa > EPV_MAX_PRESSURE_PA:
-        # scripts/simulate's valve passes commands up to its supply pressure; epv_node clips them
-        # at its max_pressure_pa (epv_node.yaml), which would cut the tuning's overdrive.
-        overrides["epv"]["max_pressure_pa"] = float(params.max_pressure_pa)
-        notes.append(f"epv max_pressure_pa raised from {EPV_MAX_PRESSURE_PA:.0f} Pa "
-                     f"(epv_node.yaml) to the controller's {params.max_pressure_pa:.0f} Pa, "
-                     "as scripts/simulate's valve passes it")
+        # The EPV's clamp is the valve driver's limit (the muscle's rating, docs/SAFETY.md): no
+        # controller tuning raises it. Commands above it are clipped by the valve.
+        warnings.append(f"the controller's max_pressure_pa {params.max_pressure_pa:.0f} Pa exceeds "
+                        f"the EPV's {EPV_MAX_PRESSURE_PA:.0f} Pa (epv_node.yaml): the valve clips "
+                        "it, so the graph no longer runs what scripts/simulate simulates")
     overrides["controller"].update(ctrl)
     hardware = sim.hardware.as_dict()
     for section, (node, names) in _HARDWARE_PARAMS.items():
@@ -229,6 +238,7 @@ class _Chain:
     namespace: str
     state_with_measurement: bool = False
     estimate: bool = False
+    safety: bool = False
     reference_stamp_s: float | None = None
 
 
@@ -240,7 +250,7 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
     from pam_graph import qos, topics
     from rclpy.node import Node
 
-    from pam_msgs.msg import ControllerState, DisturbanceEstimate, TrackingReference
+    from pam_msgs.msg import ControllerState, DisturbanceEstimate, SafetyState, TrackingReference
 
     out = out or sys.stdout
     rclpy.init(args=[])
@@ -254,6 +264,9 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
     def on_estimate(_msg: DisturbanceEstimate, chain: _Chain) -> None:
         chain.estimate = True
 
+    def on_safety(_msg: SafetyState, chain: _Chain) -> None:
+        chain.safety = True
+
     def on_reference(msg: TrackingReference, chain: _Chain) -> None:
         if chain.reference_stamp_s is None:
             chain.reference_stamp_s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -263,6 +276,9 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
         subscriptions.append(node.create_subscription(
             ControllerState, f"{ns}/{topics.CONTROLLER_STATE}", lambda m, c=chain: on_state(m, c),
             qos.STREAM))
+        subscriptions.append(node.create_subscription(
+            SafetyState, f"{ns}/{topics.SAFETY_STATE}", lambda m, c=chain: on_safety(m, c),
+            qos.LATCHED))
         if observer:
             subscriptions.append(node.create_subscription(
                 DisturbanceEstimate, f"{ns}/{topics.DISTURBANCE_ESTIMATE}",
@@ -295,10 +311,21 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
                     what.append(f"{ns}/{topics.CONTROLLER_STATE} with a measurement")
                 if observer and not chain.estimate:
                     what.append(f"{ns}/{topics.DISTURBANCE_ESTIMATE}")
-            elif chain.reference_stamp_s is None:
+                if not chain.safety:
+                    what.append(f"{ns}/{topics.SAFETY_STATE}")
+            elif phase == "reference" and chain.reference_stamp_s is None:
                 what.append(f"{ns}/{topics.REFERENCE}")
+        if phase == "arm":
+            arm.step()
+            return [] if arm.done else [f"{ns}/{topics.ARM_SERVICE} granted" for ns in namespaces
+                                        if ns not in arm.armed]
+        if (phase == "reference" and not what and "arm" in phases):
+            # Every reference node is up (the last start-ups are over): arm already, while the
+            # recorder subscribes, so that the controllers settle longer before the scenario.
+            arm.step()
         return what or [f"recorder subscription to {t}" for t in recorder_misses(phase)]
 
+    arm = _ArmRequests(node, list(namespaces)) if "arm" in phases else None
     code = EXIT_OK
     try:
         for phase in phases:
@@ -329,6 +356,50 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
     return code
 
 
+#: Pause between arm requests that the supervisor refused (transiently stale inputs) [s].
+ARM_RETRY_S = 0.2
+
+
+class _ArmRequests:
+    """``safety/arm`` (std_srvs/Trigger) in every namespace, without blocking: :meth:`step` sends
+    or resends (``ARM_RETRY_S`` after a refusal, whose message goes to stderr) and collects."""
+
+    def __init__(self, node, namespaces: Sequence[str]) -> None:
+        from pam_graph import topics
+        from std_srvs.srv import Trigger
+
+        self._request = Trigger.Request
+        self._service = topics.ARM_SERVICE
+        self.clients = {ns: node.create_client(Trigger, f"{ns}/{topics.ARM_SERVICE}")
+                        for ns in namespaces}
+        self._pending: dict[str, object] = {}
+        self._retry_at = dict.fromkeys(namespaces, 0.0)
+        self.armed: set[str] = set()
+
+    @property
+    def done(self) -> bool:
+        return len(self.armed) == len(self.clients)
+
+    def step(self) -> None:
+        now = time.monotonic()
+        for ns, client in self.clients.items():
+            if ns in self.armed:
+                continue
+            future = self._pending.get(ns)
+            if future is None:
+                if now >= self._retry_at[ns] and client.service_is_ready():
+                    self._pending[ns] = client.call_async(self._request())
+            elif future.done():
+                del self._pending[ns]
+                result = future.result()
+                if result is not None and result.success:
+                    self.armed.add(ns)
+                else:
+                    why = result.message if result is not None else "no answer"
+                    print(f"[run] {ns}/{self._service}: {why}; retrying", file=sys.stderr)
+                    self._retry_at[ns] = now + ARM_RETRY_S
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="run_graph", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -338,8 +409,8 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("--plant", required=True)
     w = sub.add_parser("wait", help="wait until the graph (or the reference) is up")
     w.add_argument("--namespaces", required=True, help="comma-separated, e.g. /thumb,/fingers")
-    w.add_argument("--phases", default="graph,reference",
-                   help="comma-separated, in order: graph, reference (default both)")
+    w.add_argument("--phases", default="graph,reference,arm",
+                   help="comma-separated, in order: graph, reference, arm (default all)")
     w.add_argument("--observer", action="store_true", help="also wait for disturbance_estimate")
     w.add_argument("--timeout", type=float, default=60.0, help="give up after this long [s]")
     return p
@@ -360,8 +431,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_OK
     namespaces = [ns if ns.startswith("/") else "/" + ns for ns in args.namespaces.split(",") if ns]
     phases = [p for p in args.phases.split(",") if p]
-    if not phases or any(p not in ("graph", "reference") for p in phases):
-        print(f"run_graph wait: error: --phases: {args.phases!r}; valid: graph, reference",
+    if not phases or any(p not in ("graph", "reference", "arm") for p in phases):
+        print(f"run_graph wait: error: --phases: {args.phases!r}; valid: graph, reference, arm",
               file=sys.stderr)
         return EXIT_USAGE
     return wait(namespaces, phases, args.observer, args.timeout)

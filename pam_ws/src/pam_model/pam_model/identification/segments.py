@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from pam_model.bag_io import BagNotFoundError, NotABagError, TopicNotFoundError, read_topics
+from pam_model.bag_io import NotABagError, TopicNotFoundError, bag_directory, read_topics
 from pam_model.identification.bagread import read_stamped_floats
 from pam_model.identification.protocol import (
     EVENT_END,
@@ -143,14 +143,8 @@ def pair_markers(segment_id: np.ndarray, kind: np.ndarray, event: np.ndarray,
 
 def bag_topics(path: str | Path) -> dict[str, int]:
     """Topic -> message count from a bag's ``metadata.yaml`` (cheap: no message is read)."""
-    p = Path(path)
-    if not p.exists():
-        raise BagNotFoundError(f"bag {p}: no such file or directory")
-    if p.is_file() and (p.parent / "metadata.yaml").is_file():
-        p = p.parent
+    p = bag_directory(path)  # exists, has metadata.yaml, was closed (else run bag_repair)
     meta = p / "metadata.yaml"
-    if not meta.is_file():
-        raise NotABagError(f"bag {p}: not a rosbag2 bag (no metadata.yaml)")
     try:
         info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
         return {t["topic_metadata"]["name"]: int(t["message_count"])
