@@ -239,11 +239,12 @@ if [[ -n "$FAULT_PLAN" ]]; then  # a bad plan stops the run here, before any nod
     --duration "$DURATION" || { rc=$?; ((rc == 2)) && echo "run.sh: error: --faults: see above" >&2; exit "$rc"; }
 fi
 if [[ -z "$RT_PRIORITY" ]]; then
-  # Without real-time priority a loaded machine stalls the simulated sensors for tens of ms now and
-  # then; each such gap would latch the chain (smc_node latch_after_s 0: every stale vent needs a
-  # re-arm). Gaps up to 0.1 s then vent and resume by themselves (pam_controller/safety.py).
-  OVR_controller+=(-p latch_after_s:=0.1)
-  log "stale gaps up to 0.1 s vent and resume without a re-arm at normal priority (latch_after_s:=0.1; docs/SAFETY.md)"
+  # At normal priority this shared 2-core VM stalls the whole graph now and then (every topic
+  # without a message for 0.1-0.35 s at once, also on an idle machine; docs/SAFETY.md); each such
+  # gap would latch the chain (smc_node latch_after_s 0: every stale vent needs a re-arm). Gaps up
+  # to 0.5 s then vent and resume by themselves (pam_controller/safety.py); longer ones latch.
+  OVR_controller+=(-p latch_after_s:=0.5)
+  log "stale gaps up to 0.5 s vent and resume without a re-arm at normal priority (latch_after_s:=0.5; docs/SAFETY.md)"
 fi
 for p in "${PARAMS[@]}"; do  # --param NODE:NAME:=VALUE, after the plan's overrides (the last wins)
   node="${p%%:*}"
@@ -474,7 +475,9 @@ now_s() { date +%s.%N; }
 
 start_probe() {  # the probe's arguments: waits for the graph, then for the reference (run_graph.py)
   : > "$LOG_DIR/probe.out"
-  setsid python -m pam_controller.tools.run_graph wait --timeout "$STARTUP_TIMEOUT_S" "$@" \
+  # --linger: it stays in the graph until stop_graph (a participant leaving mid-run stalls every
+  # node for 0.1-0.2 s: run_graph.py).
+  setsid python -m pam_controller.tools.run_graph wait --linger --timeout "$STARTUP_TIMEOUT_S" "$@" \
     > "$LOG_DIR/probe.out" 2>> "$LOG_DIR/probe.log" < /dev/null &
   PROBE_PID=$!
 }
@@ -566,12 +569,7 @@ for _ in $(seq 300); do
   sleep 0.1 || true
 done
 [[ -n "$SCENARIO_ORIGIN_S" ]] || fail_run 1 "ERROR: a reference node's clock did not start within 30 s (its controller or the recorder never subscribed); see $LOG_DIR"
-if [[ -n "$PROBE_PID" ]]; then  # wait_probe clears it once the probe has exited
-  for _ in $(seq 50); do is_alive "$PROBE_PID" || break; sleep 0.1 || true; done
-  if is_alive "$PROBE_PID"; then kill -KILL "$PROBE_PID" 2> /dev/null || true; fi
-  wait "$PROBE_PID" 2> /dev/null || true
-  PROBE_PID=""
-fi
+# The probe lingers in the graph (start_probe) until stop_graph stops it.
 STARTUP_S=$((SECONDS - T_START))
 # The reference node's t = 0 is at most one period before SCENARIO_ORIGIN_S.
 END_S="$(awk -v r="$SCENARIO_ORIGIN_S" -v d="$PLAN_START_DELAY_S" -v D="$DURATION" 'BEGIN { printf "%.3f", r + d + D + 0.3 }')"

@@ -49,7 +49,8 @@ is a phase lag of 0.24 rad at its bandwidth and much less for the slow disturban
 track (friction changing with the direction of motion, model error). ControllerState records the
 d_hat used; its DisturbanceEstimate's measurement_stamp in the bag gives its age. No d_hat yet, or
 one older than ``stale_periods`` periods: by default (``on_stale_estimate: vent``) the command is
-0 Pa with FAULT_NOT_ARMED, latched if the law was running (the observer was lost: eq. 20 alone
+0 Pa with FAULT_NOT_ARMED, latched if the law was running and the estimate is older than the
+latch's threshold (``latch_after_s``, as for the measurements; the observer was lost: eq. 20 alone
 does not hold plant C1 with the tuned set, the muscle ran away within 0.5 s in the graph);
 ``on_stale_estimate: fallback`` uses d_hat = 0 (eq. 31 falls back to eq. 20). /diagnostics counts
 both.
@@ -80,14 +81,14 @@ Safety (logic in ``safety.py``; the supervisor is safety_node). The command is c
 Latch (``require_rearm``, default true; ``safety.RearmLatch``). When, after the law ran, the
 Position stream had a gap (between accepted sample stamps) or the pressure sample is older (at the
 Position's stamp) than ``stale_periods`` periods, or than ``latch_after_s`` if that is longer
-(default 0: every stale vent latches, as issue 6 asks; scripts/run.sh sets 0.1 s unless the chain
+(default 0: every stale vent latches, as issue 6 asks; scripts/run.sh sets 0.5 s unless the chain
 runs at real-time priority, which is opt-in; why, and why from the stamps: ``safety.RearmLatch``),
 the controller latches: FAULT_NOT_ARMED with the live stale flags, 0 Pa
 even when data comes back, until a fresh arming on ``safety/state``: armed, stamped after the latch
 (safety_node stamps a state with the time it began, so only its arm service called after the latch
 clears it, not a heartbeat). The vent itself does not wait for this (watchdog and stale checks
 above). A latched controller without a supervisor stays latched (``require_rearm:=false`` restores
-the old automatic recovery; ``latch_after_s:=0.1`` lets gaps up to 0.1 s resume by themselves).
+the old automatic recovery; ``latch_after_s:=0.5`` lets gaps up to 0.5 s resume by themselves).
 
 Soft limit (``soft_limit.position_m``, 45 mm: 90 % of the 25 % maximum contraction of the 0.2 m
 muscle; ``safety.SoftLimit``). A reference above it is replaced by the limit at rest, and while the
@@ -534,7 +535,11 @@ class SmcNode(Node):
         if self.use_observer and self.stale_estimate_vents and self._estimate_stale(
                 sample.stamp_ns):
             self.estimate_vents += 1
-            if self._latch.running:  # lost while the law ran: latch (a re-arm resumes)
+            est = self._disturbance
+            age_ns = sample.stamp_ns - est.measurement_stamp_ns if est is not None else None
+            # Lost while the law ran, for longer than the latch's grace (as for the measurements,
+            # safety.RearmLatch): latch, a re-arm resumes. A shorter gap only vents.
+            if self._latch.running and (age_ns is None or age_ns > self._latch.threshold_ns):
                 self._latch.latch(FAULT_NOT_ARMED, now_ns)
                 self.get_logger().error("disturbance estimate stale while running (observer "
                                         "lost?): latched at 0 Pa until re-armed (safety/arm)")

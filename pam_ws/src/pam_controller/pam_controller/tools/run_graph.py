@@ -243,9 +243,10 @@ class _Chain:
 
 
 def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeout_s: float,
-         out=None) -> int:
+         out=None, linger: bool = False) -> int:
     """The probe of ``wait`` (module docstring): each phase in turn, with ``timeout_s`` each; after
-    each a line on ``out`` (``graph`` / ``reference <first stamp [s]>``). Returns the exit code."""
+    each a line on ``out`` (``graph`` / ``reference <first stamp [s]>``); with ``linger`` it then
+    stays in the graph until interrupted. Returns the exit code."""
     import rclpy
     from pam_graph import qos, topics
     from rclpy.node import Node
@@ -346,6 +347,13 @@ def wait(namespaces: Sequence[str], phases: Sequence[str], observer: bool, timeo
                 print(f"reference {first:.9f} {time.time():.9f}", file=out, flush=True)
             else:
                 print(phase, file=out, flush=True)
+        if linger and code == EXIT_OK:
+            # Stay in the graph until SIGINT (run.sh stops the probe first at the end): a
+            # participant leaving makes Fast DDS stall every node of the graph for 0.1-0.2 s while
+            # they drop its endpoints (seen: all topics 166 ms without a message, 9 s into a run),
+            # enough to vent, or latch, a running chain. Not spinning: nothing is taken any more.
+            while True:
+                time.sleep(0.5)
     except KeyboardInterrupt:
         code = 130
     finally:
@@ -413,6 +421,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated, in order: graph, reference, arm (default all)")
     w.add_argument("--observer", action="store_true", help="also wait for disturbance_estimate")
     w.add_argument("--timeout", type=float, default=60.0, help="give up after this long [s]")
+    w.add_argument("--linger", action="store_true",
+                   help="after the last phase stay in the graph until SIGINT (no participant "
+                   "leaves during the run)")
     return p
 
 
@@ -435,7 +446,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"run_graph wait: error: --phases: {args.phases!r}; valid: graph, reference, arm",
               file=sys.stderr)
         return EXIT_USAGE
-    return wait(namespaces, phases, args.observer, args.timeout)
+    return wait(namespaces, phases, args.observer, args.timeout, linger=args.linger)
 
 
 if __name__ == "__main__":
