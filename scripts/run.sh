@@ -49,7 +49,7 @@
 #   files), logs/published/ (what each node published, to count messages lost).
 # Environment: PAM_EXECUTOR=events|single (default events, pam_graph/node_main.py); PAM_NODE_NICE=N
 #   runs every node at nice N (e.g. -10, if allowed: the 125 Hz chain before background work).
-#   PAM_RT_PRIORITY=off|auto|1..98 (default off; experimental, see docs/BENCHMARKS.md): the executor threads of the chain nodes (not the
+#   PAM_RT_PRIORITY=auto|off|1..98 (default auto; see docs/BENCHMARKS.md): the executor threads of the chain nodes (not the
 #   recorder; not the middleware's threads: pam_graph/node_main.py says why) run under the
 #   real-time policy SCHED_FIFO at this priority (auto: 10 where the kernel allows it, i.e. root or
 #   CAP_SYS_NICE / an rtprio limit; otherwise off, and said so). They sleep between events, so they
@@ -209,13 +209,12 @@ if [[ -n "${PAM_NODE_NICE:-}" ]]; then
     log "warning: PAM_NODE_NICE=$PAM_NODE_NICE is not fully allowed here (below 0 needs CAP_SYS_NICE)"
   fi
 fi
-RT_REQUEST="${PAM_RT_PRIORITY:-off}"
+RT_REQUEST="${PAM_RT_PRIORITY:-auto}"
 RT_PRIORITY=""  # what the chain nodes get in PAM_RT_PRIORITY (empty: normal priority)
 case "$RT_REQUEST" in
   off) ;;
   auto) if chrt -f 10 true 2> /dev/null; then RT_PRIORITY=10; else log "note: real-time scheduling not permitted here: chain nodes run at normal priority"; fi ;;
-  # (default off: on this 2-core machine real-time executor threads gave 110 ms gaps in a quiet
-  # 60 s run, and whole processes under SCHED_FIFO livelocked once; docs/BENCHMARKS.md)
+  # (executor threads only: whole processes under SCHED_FIFO livelocked once; docs/BENCHMARKS.md)
   *)
     [[ "$RT_REQUEST" =~ ^[0-9]+$ ]] && ((RT_REQUEST >= 1 && RT_REQUEST <= 98)) \
       || { log "ERROR: PAM_RT_PRIORITY='$RT_REQUEST': valid: auto, off, 1..98"; exit 2; }
@@ -238,14 +237,12 @@ if [[ -n "$FAULT_PLAN" ]]; then  # a bad plan stops the run here, before any nod
   python -m pam_controller.tools.fault_plan check "$FAULT_PLAN" --actuators "$(join_by , "${ACTUATORS[@]}")" \
     --duration "$DURATION" || { rc=$?; ((rc == 2)) && echo "run.sh: error: --faults: see above" >&2; exit "$rc"; }
 fi
-if [[ -z "$RT_PRIORITY" ]]; then
-  # At normal priority this shared 2-core VM stalls the whole graph now and then (every topic
-  # without a message for 0.1-0.35 s at once, also on an idle machine; docs/SAFETY.md); each such
-  # gap would latch the chain (smc_node latch_after_s 0: every stale vent needs a re-arm). Gaps up
-  # to 0.5 s then vent and resume by themselves (pam_controller/safety.py); longer ones latch.
-  OVR_controller+=(-p latch_after_s:=0.5)
-  log "stale gaps up to 0.5 s vent and resume without a re-arm at normal priority (latch_after_s:=0.5; docs/SAFETY.md)"
-fi
+# This shared 2-core VM stalls the whole graph now and then (every topic without a message for
+# 0.1-0.35 s at once, also on an idle machine, with or without real-time priority; docs/SAFETY.md);
+# each such gap would latch the chain (smc_node latch_after_s 0: every stale vent needs a re-arm).
+# Gaps up to 0.5 s then vent and resume by themselves (pam_controller/safety.py); longer ones latch.
+OVR_controller+=(-p latch_after_s:=0.5)
+log "stale gaps up to 0.5 s vent and resume without a re-arm (latch_after_s:=0.5; docs/SAFETY.md)"
 for p in "${PARAMS[@]}"; do  # --param NODE:NAME:=VALUE, after the plan's overrides (the last wins)
   node="${p%%:*}"
   declare -n ovr="OVR_$node"

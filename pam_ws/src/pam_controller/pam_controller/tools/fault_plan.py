@@ -19,7 +19,8 @@ scenario's t = 0, ROS time in s since the epoch; default: when it is ready), in 
 applies to at once:
 
 * set: rcl_interfaces/SetParameters on the node; a refusal (range, read-only) is an error;
-* estop / rearm: the service call; ``success = false`` is an error;
+* estop / rearm: the service call; ``success = false`` is an error (a refused re-arm is asked
+  again for up to ``REARM_RETRY_S``: inputs may be transiently stale);
 * kill: SIGKILL to the node's process, its pid from run.sh's ``run.json`` (``--run-json``) or
   ``--pid``; a line ``killing <name> <pid>`` on stdout first, so that run.sh knows the death is
   planned.
@@ -56,6 +57,8 @@ from pam_controller.fault_plan import (
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Longest wait for a service call's answer [s].
 CALL_TIMEOUT_S = 2.0
+#: How long a refused re-arm is asked again before the plan fails [s] (``_call``).
+REARM_RETRY_S = 1.0
 #: Longest wait for the services and the recorder's marker subscription before the first action [s].
 READY_TIMEOUT_S = 30.0
 #: Time the node stays up after the last action so that its markers reach the recorder [s].
@@ -221,7 +224,33 @@ class Injector:
         return Trigger.Request()
 
     def _call(self, action: Action, namespaces: Sequence[str]):
-        """Send the request to every namespace at once; the namespaces where it succeeded."""
+        """Send the request to every namespace at once; the namespaces where it succeeded.
+
+        A re-arm the supervisor refuses is asked again every 0.1 s for up to ``REARM_RETRY_S``
+        (its inputs may be transiently stale: a stall of the graph as this process joins it, or a
+        fault just cleared); the stamp is then that of the attempt that succeeded."""
+        import rclpy
+
+        if action.kind != "rearm":
+            return self._call_once(action, namespaces, quiet=False)
+        deadline = time.monotonic() + REARM_RETRY_S
+        pending, done, stamp = list(namespaces), [], None
+        while pending:
+            last = time.monotonic() >= deadline
+            stamp_try, ok = self._call_once(action, pending, quiet=not last)
+            if ok:
+                stamp = stamp_try
+            done += ok
+            pending = [ns for ns in pending if ns not in ok]
+            if last or not pending:
+                break
+            pause = time.monotonic() + 0.1
+            while time.monotonic() < pause:
+                rclpy.spin_once(self.node, timeout_sec=0.02)
+        return (stamp if stamp is not None else self.node.get_clock().now()), done
+
+    def _call_once(self, action: Action, namespaces: Sequence[str], quiet: bool):
+        """One round of requests (``quiet``: refusals are not logged as errors)."""
         import rclpy
 
         key = action.node if action.kind == "set" else action.kind
@@ -245,7 +274,8 @@ class Injector:
                     log(f"ERROR: {what}: refused: {'; '.join(refused)}")
                     continue
             elif not result.success:
-                log(f"ERROR: {what}: {result.message}")
+                if not quiet:
+                    log(f"ERROR: {what}: {result.message}")
                 continue
             done.append(ns)
         return stamp, done
