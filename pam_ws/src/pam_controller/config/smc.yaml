@@ -12,7 +12,7 @@
     provide_estop_service: false # serve safety/set_estop here (false: safety_node serves it)
     require_rearm: true       # data missing while running latches at 0 Pa until re-armed [-]
     latch_after_s: 0.0        # ... when missing longer than this too (sample stamps) [s]; 0 = any
-                              # stale gap latches (run.sh: 0.5 unless real-time, opt-in)
+                              # stale gap latches (run.sh: 0.5 s, docs/SAFETY.md)
     safety_timeout_s: 3.5     # no safety/state for this long (once one came): supervisor lost,
                               # vent and latch until armed again [s] (3 of its 1 s heartbeats + margin)
     on_stale_estimate: vent   # smcbndo without a fresh d_hat: vent (latched if running) | fallback

@@ -115,7 +115,7 @@ class RearmLatch:
     Such a stall still vents (the watchdog, and Positions too old by the wall clock are refused).
 
     Why a grace time is offered (smc_node's ``latch_after_s``; default 0 = none, as issue 6 asks;
-    scripts/run.sh sets 0.5 s unless the chain runs at real-time priority (opt-in)): the vent
+    scripts/run.sh sets 0.5 s for the shared VM's whole-graph stalls): the vent
     starts at once in any case; the latch decides whether the law may *resume* by itself. Within
     about 2.5 valve time constants (40 ms) of venting the muscle has not yet deflated (8 % of its
     pressure left after 0.1 s), so resuming re-applies about the pressure it had, without moving the

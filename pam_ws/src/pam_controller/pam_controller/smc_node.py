@@ -81,8 +81,8 @@ Safety (logic in ``safety.py``; the supervisor is safety_node). The command is c
 Latch (``require_rearm``, default true; ``safety.RearmLatch``). When, after the law ran, the
 Position stream had a gap (between accepted sample stamps) or the pressure sample is older (at the
 Position's stamp) than ``stale_periods`` periods, or than ``latch_after_s`` if that is longer
-(default 0: every stale vent latches, as issue 6 asks; scripts/run.sh sets 0.5 s unless the chain
-runs at real-time priority, which is opt-in; why, and why from the stamps: ``safety.RearmLatch``),
+(default 0: every stale vent latches, as issue 6 asks; scripts/run.sh sets 0.5 s for this
+VM's whole-graph stalls; why, and why from the stamps: ``safety.RearmLatch``),
 the controller latches: FAULT_NOT_ARMED with the live stale flags, 0 Pa
 even when data comes back, until a fresh arming on ``safety/state``: armed, stamped after the latch
 (safety_node stamps a state with the time it began, so only its arm service called after the latch
