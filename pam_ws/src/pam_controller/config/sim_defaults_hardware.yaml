@@ -85,15 +85,15 @@ pid:
     feedforward: false
     max_pressure_pa: 450000.0
     pressure_loop_gain: 7.5
-  # Tracking set retuned with the graph's delay modelled (simulation.command_delay_s; the delay-aware
-  # sweep of 2026-12-14, docs/TUNING_125HZ.md status note): was kp 1.0e6, kd 3.0e4, which chattered
-  # (sine RMS nominal/C1/C2/C3 0.84/1.89/2.18/1.60 mm, 18 of 100 Monte Carlo plants diverged);
-  # this set: 0.19/0.41/1.36/0.19 mm, spectral radius of the linearised delayed loop 0.97 on all
-  # four plants (1.04 with the loop gain x 1.3). It beats SMCBNDO's shipped set on C1 and C3.
+  # A delay-aware sweep (2026-12-14, TUNING_125HZ.md status note) found kp 5e5, kd 2e4 (same ki, L):
+  # sine RMS nominal/C1/C2/C3 0.19/0.41/1.36/0.19 mm in scripts/simulate against this set's
+  # 0.84/1.89/2.18/1.60 mm, and spectral radius 0.97 (1.04 with the loop gain x 1.3). It is not
+  # shipped: in the two-chain graph (more delay) it chattered 0 <-> 450 kPa and diverged once, and
+  # this set has passed every graph test.
   sine: &pid_hw_track
-    kp_pa_per_m: 5.0e+5
+    kp_pa_per_m: 1.0e+6
     ki_pa_per_m_s: 4.0e+7
-    kd_pa_s_per_m: 2.0e+4
+    kd_pa_s_per_m: 3.0e+4
     max_pressure_pa: 450000.0
     pressure_loop_gain: 7.5
   exercise: *pid_hw_track

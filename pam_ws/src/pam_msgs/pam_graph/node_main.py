@@ -19,6 +19,12 @@ under SCHED_FIFO a Fast DDS writer thread busy-waited on a loaded 2-core machine
 took both cores at real-time priority and everything else starved for half an hour. The executor
 threads only ever block on events and timers.
 
+Shutdown: SIGINT and SIGTERM raise KeyboardInterrupt in the spinning thread (rclpy's own signal
+handlers are off, so the context stays valid), and before the node is destroyed
+:func:`wait_for_delivery` waits up to 1 s until every reliable subscriber has acknowledged what the
+node published: a node stopped right after a publish no longer takes its last messages with it
+(seen: 1-2 messages per topic missing from the bag of a two-chain run, all from the last instants).
+
 Garbage collector: once the node is built, :func:`freeze_startup_objects` moves every object that
 exists (modules, numpy, rclpy, the node) into the collector's permanent generation. A full (gen-2)
 collection otherwise scans all of them: 90-130 ms in a controller process on this machine, a stall
@@ -31,12 +37,16 @@ from __future__ import annotations
 import contextlib
 import gc
 import os
+import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from pam_graph.params import ConfigError
 from pam_graph.publish_counts import PublishCounts, count_publishes
@@ -89,6 +99,26 @@ def apply_realtime_priority() -> int | None:
     return priority
 
 
+#: Longest wait at shutdown for the subscribers' acknowledgements [s] (:func:`wait_for_delivery`).
+DELIVERY_TIMEOUT_S = 1.0
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def wait_for_delivery(node: Node, timeout_s: float = DELIVERY_TIMEOUT_S) -> None:
+    """Wait (at most ``timeout_s`` in all) until every publisher's reliable subscribers have
+    acknowledged all its messages; a publisher that cannot tell is skipped."""
+    deadline = time.monotonic() + timeout_s
+    for publisher in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        with contextlib.suppress(Exception):
+            publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+
+
 def freeze_startup_objects() -> None:
     """Collect once, then exempt every surviving object from later collections (``gc.freeze``)."""
     gc.collect()
@@ -102,7 +132,10 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     runs on every exit path, including Ctrl-C. The messages each publisher published are counted
     and reported at the end (:mod:`pam_graph.publish_counts`).
     """
-    rclpy.init(args=list(args) if args is not None else None)
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node: Node | None = None
     executor: Executor | None = None
     counts: PublishCounts | None = None
@@ -130,7 +163,13 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
             raise
         code = EXIT_OK
     finally:
+        # A second Ctrl-C must not cut the clean-up short (the recorder closes its bag in it);
+        # whoever must stop a hung node sends SIGKILL (scripts/run.sh does after its timeout).
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if node is not None:
+            if rclpy.ok():
+                wait_for_delivery(node)
             close = getattr(node, "close", None)
             if callable(close):
                 close()
