@@ -134,8 +134,9 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     """
     rclpy.init(args=list(args) if args is not None else None,
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    # The handlers are put back at the end: run_node also runs inside other processes (tests),
+    # and an ignored SIGINT would be inherited by every child they start.
+    previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
     counts: PublishCounts | None = None
@@ -183,6 +184,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
             with contextlib.suppress(Exception):
                 executor.shutdown()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code
 
 
