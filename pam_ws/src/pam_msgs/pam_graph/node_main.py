@@ -19,8 +19,8 @@ under SCHED_FIFO a Fast DDS writer thread busy-waited on a loaded 2-core machine
 took both cores at real-time priority and everything else starved for half an hour. The executor
 threads only ever block on events and timers.
 
-Shutdown: SIGINT and SIGTERM raise KeyboardInterrupt in the spinning thread (rclpy's own signal
-handlers are off, so the context stays valid), and before the node is destroyed
+Shutdown: SIGINT and SIGTERM end the spin loop at its next turn (rclpy's own signal handlers are
+off, so the context stays valid), and before the node is destroyed
 :func:`wait_for_delivery` waits up to 1 s until every reliable subscriber has acknowledged what the
 node published: a node stopped right after a publish no longer takes its last messages with it
 (seen: 1-2 messages per topic missing from the bag of a two-chain run, all from the last instants).
@@ -39,6 +39,7 @@ import gc
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -103,8 +104,14 @@ def apply_realtime_priority() -> int | None:
 DELIVERY_TIMEOUT_S = 1.0
 
 
+#: Set by SIGINT/SIGTERM: the spin loop ends at its next turn (at most 0.1 s). A flag, not an
+#: exception: a KeyboardInterrupt raised inside a callback reaches the C++ executor and comes back
+#: as an unrelated RuntimeError.
+STOP_REQUESTED = threading.Event()
+
+
 def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
+    STOP_REQUESTED.set()
 
 
 def wait_for_delivery(node: Node, timeout_s: float = DELIVERY_TIMEOUT_S) -> None:
@@ -136,6 +143,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
                signal_handler_options=SignalHandlerOptions.NO)
     # The handlers are put back at the end: run_node also runs inside other processes (tests),
     # and an ignored SIGINT would be inherited by every child they start.
+    STOP_REQUESTED.clear()
     previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     executor: Executor | None = None
@@ -149,7 +157,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         executor.add_node(node)
         freeze_startup_objects()
         # spin_once in a loop, not spin(): the EventsExecutor's spin() does not return on SIGINT.
-        while rclpy.ok():
+        while rclpy.ok() and not STOP_REQUESTED.is_set():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = EXIT_OK
