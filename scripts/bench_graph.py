@@ -3,8 +3,8 @@
 
 Usage: scripts/bench_graph.py [--duration 60] [--scenario sine] [--controller smcbndo] [--plant C1]
                               [--actuators thumb] [--executor events|single|both] [--seed 1]
-                              [--nice N] [--rt auto|off|both] [--stress N] [--json]
-                              [--out FILE.json]
+                              [--nice N] [--rt auto|off|both] [--stress N] [--stall-probe]
+                              [--json] [--out FILE.json]
 
 Per run (``--executor both``: one run with each executor, back to back, and their ratios;
 ``--rt both``: one run with the chain at real-time priority, ``PAM_RT_PRIORITY=auto`` of run.sh,
@@ -23,6 +23,12 @@ from before the graph starts to its end, the load test of issue 6, "the other co
   bag: under load the graph must never break a limit;
 * CPU of the whole graph: the sum of utime + stime of every node process over the run (from the
   reference's start to the stop) / wall time, as % of one core, per node too.
+
+``--stall-probe``: ``scripts/stall_probe.py`` runs beside each graph run, outside it, at SCHED_FIFO
+50 (above the chain's 10; normal policy where refused), and each graph gap > 24 ms is matched with
+the probe's stalls that overlap it: a gap during which an outside probe with nothing above it was
+held as well, while the kernel accounted only a fraction of the CPUs' time, is the machine's (a
+paused virtual machine), not the graph's ("whole-machine stalls" in docs/BENCHMARKS.md).
 
 Targets (printed with PASS/MISS): period p99 in 8 +- 2 ms and no gap > 24 ms; latency p50 <= 1 ms
 and p99 <= 4 ms; zero messages lost; RMS <= 1.5 x the simulator's; graph CPU < 100 % of one core.
@@ -46,6 +52,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_SH = ROOT / "scripts" / "run.sh"
+STALL_PROBE = ROOT / "scripts" / "stall_probe.py"
+STALL_PROBE_PRIORITY = 50  # above the chain's SCHED_FIFO 10: nothing in the graph can hold it
 SIMULATE = ROOT / "scripts" / "simulate"
 
 TARGETS = {
@@ -76,6 +84,41 @@ def stop_stress(procs: list[subprocess.Popen]) -> None:
     for proc in procs:
         proc.kill()
         proc.wait()
+
+
+def start_stall_probe(out: Path) -> subprocess.Popen:
+    """scripts/stall_probe.py until stopped, writing ``out``."""
+    return subprocess.Popen([sys.executable, str(STALL_PROBE), "--out", str(out), "--priority",
+                             str(STALL_PROBE_PRIORITY)])
+
+
+def stop_stall_probe(proc: subprocess.Popen, out: Path) -> dict[str, Any] | None:
+    """Stop the probe (SIGTERM: it writes its file) and read what it found."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None
+    try:
+        return json.loads(out.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def explain_gaps(report: dict[str, Any], probe: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every graph gap > 24 ms with the probe's overlapping stalls: the longest, and the lowest
+    fraction of CPU time the kernel accounted during one of them."""
+    out = []
+    for name, chain in report["actuators"].items():
+        for t0, t1 in chain["timing"].get("gaps_over_24ms_at_s", []):
+            hits = [s for s in probe["stalls"] if s["from_s"] < t1 and s["to_s"] > t0]
+            out.append({"actuator": name, "from_s": t0, "gap_ms": 1e3 * (t1 - t0),
+                        "probe_stall_ms": max((s["gap_ms"] for s in hits), default=0.0),
+                        "accounted_fraction": min((s["accounted_fraction"] for s in hits),
+                                                  default=None)})
+    return out
 
 
 def run_graph(args: argparse.Namespace, executor: str, workdir: Path, rt: str = "auto",
@@ -224,6 +267,19 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     lines.append(f"{'load average before/after':26s}{'':9s}" + "".join(
         f"{results[n]['machine']['load_average_before']:.1f}/"
         f"{results[n]['machine']['load_average_after']:.1f}".rjust(width) for n in names))
+    for n in names:
+        sp = results[n].get("stall_probe")
+        if sp is None:
+            continue
+        alone = sum(1 for g in sp["graph_gaps"] if not g["probe_stall_ms"])
+        lines.append(f"stall probe ({n}, {sp['policy']}): {sp['stalls']} stalls > 15 ms, "
+                     f"largest delay {_fmt(sp['largest_delay_ms'])} ms; graph gaps > 24 ms "
+                     f"without a machine stall: {alone}")
+        for g in sp["graph_gaps"]:
+            frac = g["accounted_fraction"]
+            lines.append(f"  graph gap {_fmt(g['gap_ms'])} ms ({g['actuator']}): probe held "
+                         f"{_fmt(g['probe_stall_ms'])} ms, CPU time accounted "
+                         f"{'-' if frac is None else f'{100 * frac:.0f} %'}")
     lines.append("CPU by node [% of one core]:")
     nodes = list(next(iter(results.values()))["cpu_percent_by_node"] or {})
     for node in nodes:
@@ -255,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="PAM_RT_PRIORITY of run.sh (real-time chain); both: one run each")
     p.add_argument("--stress", type=int, default=0, metavar="N",
                    help="N busy-loop processes during the runs (load test; default 0)")
+    p.add_argument("--stall-probe", action="store_true",
+                   help="run scripts/stall_probe.py beside each run and match the graph's gaps "
+                        "with the machine's stalls")
     p.add_argument("--json", action="store_true", help="print the JSON document instead")
     p.add_argument("--out", metavar="FILE", help="also write the JSON document here")
     args = p.parse_args(argv)
@@ -271,6 +330,8 @@ def main(argv: list[str] | None = None) -> int:
         workdir = Path(os.environ.get("PAM_BENCH_DIR") or tmp)
         for executor, rt, name in configs:
             stress = start_stress(args.stress)
+            probe_out = workdir / f"stall_probe_{name}.json"
+            probe = start_stall_probe(probe_out) if args.stall_probe else None
             try:
                 report = run_graph(args, executor, workdir, rt, name)
             except (RuntimeError, ValueError) as exc:
@@ -278,7 +339,13 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             finally:
                 stop_stress(stress)
+                found = stop_stall_probe(probe, probe_out) if probe is not None else None
             results[name] = figures(report, sim)
+            if found is not None:
+                results[name]["stall_probe"] = {
+                    "policy": found["policy"], "stalls": len(found["stalls"]),
+                    "largest_delay_ms": found["largest_delay_ms"],
+                    "graph_gaps": explain_gaps(report, found)}
             time.sleep(2.0)  # let the machine settle between runs
     doc = {"command": " ".join(["scripts/bench_graph.py", *(argv or sys.argv[1:])]),
            "settings": {k: getattr(args, k) for k in ("duration", "scenario", "controller",

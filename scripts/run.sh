@@ -49,8 +49,10 @@
 #   files), logs/published/ (what each node published, to count messages lost).
 # Environment: PAM_EXECUTOR=events|single (default events, pam_graph/node_main.py); PAM_NODE_NICE=N
 #   runs every node at nice N (e.g. -10, if allowed: the 125 Hz chain before background work).
-#   PAM_RT_PRIORITY=auto|off|1..98 (default auto; see docs/BENCHMARKS.md): the executor threads of the chain nodes (not the
-#   recorder; not the middleware's threads: pam_graph/node_main.py says why) run under the
+#   PAM_RT_PRIORITY=auto|off|1..98 (default auto; see docs/BENCHMARKS.md): the executor threads
+#   and the middleware's receive threads of the chain nodes (not the recorder; not the
+#   middleware's other threads: pam_graph/node_main.py says why; PAM_RT_RECEIVE=0 leaves the
+#   receive threads out) run under the
 #   real-time policy SCHED_FIFO at this priority (auto: 10 where the kernel allows it, i.e. root or
 #   CAP_SYS_NICE / an rtprio limit; otherwise off, and said so). They sleep between events, so they
 #   only pre-empt other work while they have a sample to process. Why: on a 2-core machine with

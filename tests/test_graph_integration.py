@@ -360,13 +360,21 @@ def test_pid_tracks_the_sine_in_both_chains(two_chains):
 
 # --- Ctrl-C -----------------------------------------------------------------------------------
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_stops_every_node_cleanly_and_closes_the_bag(tmp_path):
     bag = tmp_path / "bag"
     stderr_path = tmp_path / "stderr.txt"
     with stderr_path.open("w") as stderr:
+        # A terminal's Ctrl-C reaches a shell whose SIGINT is at its default: reset it, for the
+        # case where this test runs in the background of a non-interactive shell, which starts
+        # its children with SIGINT ignored (and bash cannot trap a signal ignored at entry).
         proc = subprocess.Popen([str(RUN_SH), "--duration", "60", "--controller", "smc",
                                  "--scenario", "step", "--bag", str(bag)], env=run_env(),
-                                stdout=subprocess.PIPE, stderr=stderr, text=True)
+                                stdout=subprocess.PIPE, stderr=stderr, text=True,
+                                preexec_fn=_default_sigint)
         try:
             deadline = time.monotonic() + RUN_TIMEOUT_S
             while "running until" not in stderr_path.read_text():

@@ -12,12 +12,16 @@ its latency halves (``scripts/bench_graph.py``).
 Real-time priority (``PAM_RT_PRIORITY=N`` in the environment, 1..98; scripts/run.sh sets it for
 the chain nodes where the kernel allows it): :func:`apply_realtime_priority` puts *only the
 executor's threads* under SCHED_FIFO at priority N: the thread that spins the node, and the
-EventsExecutor's timer thread, created after it. It is applied once the node exists, so the
-middleware's own threads (Fast DDS's receive, event and asynchronous-writer threads, created with
-the node's participant) keep the normal policy. Why not the whole process (``chrt``, tried first):
-under SCHED_FIFO a Fast DDS writer thread busy-waited on a loaded 2-core machine, two such nodes
-took both cores at real-time priority and everything else starved for half an hour. The executor
-threads only ever block on events and timers.
+EventsExecutor's timer thread, created after it - and Fast DDS's *receive* threads
+(:func:`apply_realtime_receive`, by thread name: ``dds.shm.<port>``, ``dds.udp.<port>``), which
+hand each message to the executor: at the normal policy a receive thread waited behind other work
+and a measurement reached the law later (LVDT sample -> command p50 1.13 -> 1.01 ms, p99
+2.51 -> 1.63 ms with them, ``scripts/bench_graph.py``, 60 s each). The middleware's other threads
+(event, asynchronous writer, shared-memory watchdog) keep the normal policy. Why not the whole
+process (``chrt``, tried first): under SCHED_FIFO a Fast DDS writer thread busy-waited on a loaded
+2-core machine, two such nodes took both cores at real-time priority and everything else starved
+for half an hour. The threads put under SCHED_FIFO only ever block on events, timers, a
+semaphore or a socket between messages.
 
 Shutdown: SIGINT and SIGTERM end the spin loop at its next turn (rclpy's own signal handlers are
 off, so the context stays valid), and before the node is destroyed
@@ -100,6 +104,43 @@ def apply_realtime_priority() -> int | None:
     return priority
 
 
+#: Environment variable: ``0`` keeps the middleware's receive threads at the normal policy when the
+#: executor threads run under SCHED_FIFO (default: they get the same priority).
+RT_RECEIVE_ENV = "PAM_RT_RECEIVE"
+
+#: Thread-name prefixes of Fast DDS's receive threads (shared memory, UDP). They block on a
+#: semaphore or a socket between messages; the event, asynchronous-writer and watchdog threads keep
+#: the normal policy (the writer thread is the one that busy-waited, see the module docstring).
+RECEIVE_THREAD_PREFIXES = ("dds.shm.", "dds.udp.")
+
+
+def receive_thread_ids() -> list[int]:
+    """Thread ids of this process's middleware receive threads (by name; none if not Fast DDS)."""
+    found = []
+    for task in sorted(os.listdir("/proc/self/task")):
+        try:
+            with open(f"/proc/self/task/{task}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue  # the thread ended meanwhile
+        if name.startswith(RECEIVE_THREAD_PREFIXES) and not name.endswith(".wdog"):
+            found.append(int(task))
+    return found
+
+
+def apply_realtime_receive(priority: int | None) -> int:
+    """With a real-time ``priority`` (and unless ``$PAM_RT_RECEIVE=0``), SCHED_FIFO at that
+    priority for the middleware's receive threads, which exist once the node does; returns how
+    many were set. A thread the kernel refuses keeps its policy (the executor's got it already)."""
+    if priority is None or os.environ.get(RT_RECEIVE_ENV, "1") == "0":
+        return 0
+    tids = receive_thread_ids()
+    for tid in tids:
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    return len(tids)
+
+
 #: Longest wait at shutdown for the subscribers' acknowledgements [s] (:func:`wait_for_delivery`).
 DELIVERY_TIMEOUT_S = 1.0
 
@@ -151,7 +192,8 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
     code = EXIT_OK
     try:
         node = make_node()
-        apply_realtime_priority()  # before the executor: its timer thread inherits it
+        priority = apply_realtime_priority()  # before the executor: its timer thread inherits it
+        apply_realtime_receive(priority)
         executor = make_executor()
         counts = count_publishes(node)
         executor.add_node(node)

@@ -238,6 +238,9 @@ def timing(chain: Chain, duration_s: float) -> dict[str, Any]:
     out = {"period": _quantiles_ms(period), "latency": _quantiles_ms(latency)}
     out["period"]["largest_gap_ms"] = out["period"].pop("max_ms")
     out["gaps_over_24ms"] = int(np.count_nonzero(period > GAP_LIMIT_S))
+    # When (ROS clock [s]): to compare with what else stalled then (scripts/stall_probe.py).
+    out["gaps_over_24ms_at_s"] = [[float(s[i]), float(s[i + 1])]
+                                  for i in np.flatnonzero(period > GAP_LIMIT_S)[:50]]
     out["rate_hz"] = float(period.size / (s[-1] - s[0])) if s.size > 1 and s[-1] > s[0] else None
     return out
 
