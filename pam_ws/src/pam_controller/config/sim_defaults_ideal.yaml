@@ -82,7 +82,7 @@ pid:
 # (plant + ZOH + observer), robust over C1-C3 and 100 plants within +-20 %; the observer's
 # bandwidth is raised to 200 rad/s (exact discretisation, a dt = 1.6 < pi); the clamp to 450 kPa
 # (plants within +-20 % need up to 380 kPa at 30 mm); break_aware: the command at the K break
-# (pam_controller.smc).
+# (pam_controller.smc; SMCBNDO with gap_lookahead: the look-ahead, TUNING_125HZ.md section 6).
 rates:
   125.0:
     observer:
@@ -111,6 +111,7 @@ rates:
         d_max_fraction: 0.1      # Dmax/|d_hat| [-]
         max_pressure_pa: 450000.0
         break_aware: true
+        gap_lookahead: true      # look-ahead command in the K gap (TUNING_125HZ.md section 6)
       sine: *smcbndo_ideal_125_set
       exercise: *smcbndo_ideal_125_set
     pid:

@@ -34,6 +34,7 @@
       reference_lead_s: 0.0   # reference advanced by T: xd + T xd' + T^2/2 xd'' [s]; 0 = off
       state_prediction_s: 0.0 # measured x, x' predicted Tp ahead with the model [s]; 0 = off
       break_aware: false      # break-aware command at the K break (smc.py) [-]; false = plain law
+      gap_lookahead: false    # with break_aware (smcbndo): look-ahead command in the K gap [-]
     pid:                      # PID baseline (pid.py defaults); dt = period_s, clamp = max_pressure_pa
       kp_pa_per_m: 1000000.0      # proportional gain [Pa/m]
       ki_pa_per_m_s: 5000000.0    # integral gain [Pa/(m*s)]

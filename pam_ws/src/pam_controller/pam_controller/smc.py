@@ -82,11 +82,28 @@ Options for the sampled loop with real hardware (all off by default: the paper's
   first-order sigma-delta modulator chooses p_break (branch 1) or p_break + 1 Pa (branch 2) so
   that the *average* acceleration matches the demand, instead of the sign of s (which a
   per-sample branch toggle makes alternate by itself, through the velocity ripple it causes).
+  With ``gap_lookahead`` (SMCBNDO only; it needs the sample time ``dt_s``, which the simulator and
+  smc_node set from the controller period), (2) is replaced by a **look-ahead**: wherever the
+  model's acceleration jumps *up* across the break (a_2 > a_1, the per-branch model errors below)
+  and the law's demand lies within ``GAP_WINDOW`` jumps of it, the command is the first move of the
+  H-sample plan (:func:`gap_lookahead`, H = 3) that minimises the predicted squared tracking error
+  ``int e^2 dt`` (plus a tiny acceleration weight and the infinite-horizon cost-to-go) over all 2^H
+  branch sequences, each sample's error acceleration restricted to its branch's side of the jump
+  (``<= a_1 - xd''`` on branch 1: p_break or deeper; ``>= a_2 - xd''`` on branch 2). It may brake
+  or push beyond the break pressures, so it can settle the symmetric period-2 cycle ``+-max(-a_1,
+  a_2)`` that a hold in the gap needs at best
+  (:func:`pam_controller.analysis.gap.periodic_hold_floor`). Its per-branch model errors are
+  measured by the controller from the last sample's velocity increment against the model at the
+  start of that sample (:meth:`SlidingModeController._sample_disturbance`; the observer's d_hat
+  lags a per-sample branch toggle by ~20 % of the 60 N jump in model error on C2); the law's own
+  d_hat is unchanged. docs/TUNING_125HZ.md section 6 gives the figures.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import itertools
 import math
 
 import numpy as np
@@ -106,6 +123,105 @@ PAPER_GAMMA = {"step": 2.0, "sine": 10.0, "experiment": 5.0}
 #: the -K1 x and -B1 x' terms, which are positive or small); the floor only keeps a wild state
 #: (e.g. a sensor fault far outside the stroke) from producing an infinite or sign-flipped command.
 B_HAT_MIN = 1.0e-6
+
+#: Look-ahead gap command (``SmcParams.gap_lookahead``, module docstring): horizon H [samples], the
+#: activation window [-] (the law's demand within this many jumps a_2 - a_1 of the jump) and the
+#: weight rho [s^4] on the squared acceleration in the cost (small: the error dominates; rho =
+#: 1e-10 s^4 is 1 / omega^4 with omega = 316 rad/s, a near-deadbeat plan at 8 ms).
+GAP_HORIZON_SAMPLES = 3
+GAP_WINDOW = 4.0
+GAP_WEIGHT_S4 = 1.0e-10
+
+
+@functools.lru_cache(maxsize=16)
+def lookahead_matrices(dt_s: float, horizon: int, weight_s4: float) -> tuple[np.ndarray, ...]:
+    """Cost of an H-sample plan for the error double integrator ``e'' = alpha`` (ZOH, T = dt_s).
+
+    The plan holds ``alpha_j`` [m/s^2] over sample j; its cost is ``J = sum_j int_0^T (e(t)^2 +
+    rho alpha_j^2) dt + z_H' P z_H`` with ``z = (e [m], e' [m/s])``, rho = ``weight_s4`` [s^4]
+    and P the infinite-horizon cost-to-go of the same sampled problem (discrete Riccati
+    equation, solved by iteration). Exactly, per sample, ``int_0^T (e + e' t + alpha t^2 / 2)^2
+    dt = (e, e', alpha) S (e, e', alpha)'`` with S = [[T, T^2/2, T^3/6], [T^2/2, T^3/3, T^4/8],
+    [T^3/6, T^4/8, T^5/20]] (plus rho T on alpha^2). Hence ``J = alpha' G alpha + 2 alpha' F z0 +
+    z0' W z0``.
+
+    Returns ``(subsets, Pm, Qm, G, F, W)``: ``subsets`` (2^H, H) bool, every set of samples whose
+    acceleration sits on its bound; for each, the minimiser of J with those fixed is ``alpha = Pm
+    z0 + Qm bound`` (``Pm`` (2^H, H, 2), ``Qm`` (2^H, H, H)); ``G`` (H, H), ``F`` (H, 2), ``W``
+    (2, 2) [SI: s, s^2, ...].
+    """
+    t = float(dt_s)
+    stage = np.array([[t, t**2 / 2, t**3 / 6],
+                      [t**2 / 2, t**3 / 3, t**4 / 8],
+                      [t**3 / 6, t**4 / 8, t**5 / 20 + weight_s4 * t]])
+    a = np.array([[1.0, t], [0.0, 1.0]])
+    bv = np.array([t * t / 2, t])
+    qs, ns, rs = stage[:2, :2], stage[:2, 2], stage[2, 2]
+    pt = qs.copy()
+    for _ in range(5000):  # Riccati recursion with the cross term N (converges geometrically)
+        cross = ns + a.T @ pt @ bv
+        nxt = qs + a.T @ pt @ a - np.outer(cross, cross) / (rs + bv @ pt @ bv)
+        done = np.allclose(nxt, pt, rtol=1e-13, atol=0.0)
+        pt = nxt
+        if done:
+            break
+    h = int(horizon)
+    w = np.zeros((2 + h, 2 + h))
+    phi, gam = np.eye(2), np.zeros((2, h))  # z_j = phi z0 + gam alpha
+    for j in range(h):
+        sel = np.zeros((3, 2 + h))
+        sel[:2, :2], sel[:2, 2:], sel[2, 2 + j] = phi, gam, 1.0
+        w += sel.T @ stage @ sel
+        gam = a @ gam
+        gam[:, j] += bv
+        phi = a @ phi
+    end = np.hstack([phi, gam])
+    w += end.T @ pt @ end
+    g, fz = w[2:, 2:], w[2:, :2]
+    subsets = np.array(list(itertools.product((False, True), repeat=h)))
+    pm = np.zeros((len(subsets), h, 2))
+    qm = np.zeros((len(subsets), h, h))
+    for i, act in enumerate(subsets):
+        free = ~act
+        qm[i][np.ix_(act, act)] = np.eye(int(act.sum()))
+        if free.any():
+            inv = np.linalg.inv(g[np.ix_(free, free)])
+            pm[i][free] = -inv @ fz[free]
+            qm[i][np.ix_(free, act)] = -inv @ g[np.ix_(free, act)]
+    return subsets, pm, qm, g, fz, w[:2, :2]
+
+
+def gap_lookahead(error_m: np.ndarray, error_rate_mps: np.ndarray, upper_low_mps2: np.ndarray,
+                  lower_high_mps2: np.ndarray, dt_s: float, horizon: int = GAP_HORIZON_SAMPLES,
+                  weight_s4: float = GAP_WEIGHT_S4) -> tuple[np.ndarray, np.ndarray]:
+    """The best first move of an H-sample plan across an acceleration jump, batched over N.
+
+    Each sample the error acceleration alpha [m/s^2] (relative to xd'') is either on branch 1,
+    ``alpha <= upper_low_mps2`` (p <= p_break), or on branch 2, ``alpha >= lower_high_mps2``
+    (p > p_break); between the two no pressure gives it. Over all 2^H branch sequences, the plan
+    minimising the cost of :func:`lookahead_matrices` from ``z0 = (e [m], e' [m/s])`` is found
+    exactly (a convex QP per sequence with one-sided bounds, solved by enumerating its 2^H
+    active sets: the minimum over the feasible candidates is the optimum). Inputs (N,).
+
+    Returns ``(high, alpha)``: bool (N,), branch 2 for the first sample, and its alpha [m/s^2].
+    """
+    subsets, pm, qm, g, fz, _ = lookahead_matrices(float(dt_s), int(horizon), float(weight_s4))
+    e = np.asarray(error_m, dtype=float)
+    branches = np.array(list(itertools.product((False, True), repeat=int(horizon))))  # (B, H)
+    z0 = np.stack([e, np.asarray(error_rate_mps, dtype=float)], axis=-1)  # (N, 2)
+    bound = np.where(branches[:, None, :], np.asarray(lower_high_mps2, dtype=float)[None, :, None],
+                     np.asarray(upper_low_mps2, dtype=float)[None, :, None])  # (B, N, H)
+    alpha = (np.einsum("shk,nk->snh", pm, z0)[:, None]
+             + np.einsum("shk,bnk->sbnh", qm, bound))  # (S, B, N, H)
+    tol = 1e-9
+    feasible = np.where(branches[None, :, None, :], alpha >= bound[None] - tol,
+                        alpha <= bound[None] + tol).all(axis=-1)
+    cost = (np.einsum("sbnh,hk,sbnk->sbn", alpha, g, alpha)
+            + 2.0 * np.einsum("sbnh,hk,nk->sbn", alpha, fz, z0))
+    cost = np.where(feasible & np.isfinite(cost), cost, np.inf).reshape(-1, e.shape[0])
+    si, bi = np.unravel_index(np.argmin(cost, axis=0), (len(subsets), len(branches)))
+    return branches[bi, 0], alpha[si, bi, np.arange(e.shape[0]), 0]
+
 
 _READINGS = {"si": PAPER_GAMMA_UNIT_MPS, "mm": 1.0e-3}
 
@@ -155,6 +271,11 @@ class SmcParams:
         before the law uses them (module docstring); 0 (default) = the measured state.
     break_aware: the break-aware command at the K break (module docstring, "Break-aware
         command"); False (default) = the plain law.
+    gap_lookahead: with ``break_aware`` and the observer (SMCBNDO), the look-ahead gap command
+        replaces the sigma-delta modulator (module docstring); False (default) = the modulator.
+        The controller refuses it without ``dt_s`` > 0.
+    dt_s: the sample time T [s] the law runs at (the look-ahead's model); as ``PidParams.dt_s``
+        it is set from the controller period (``sim.controllers.build``, smc_node); 0 = unknown.
     """
 
     lambda_per_s: float = 150.0
@@ -172,6 +293,8 @@ class SmcParams:
     reference_lead_s: float = 0.0
     state_prediction_s: float = 0.0
     break_aware: bool = False
+    gap_lookahead: bool = False
+    dt_s: float = 0.0
 
     def __post_init__(self) -> None:
         _check("lambda_per_s", self.lambda_per_s, 0.0, lo_open=True)
@@ -188,8 +311,10 @@ class SmcParams:
         _check("pressure_loop_gain", self.pressure_loop_gain, 0.0)
         _check("reference_lead_s", self.reference_lead_s, 0.0)
         _check("state_prediction_s", self.state_prediction_s, 0.0)
-        if not isinstance(self.break_aware, bool):
-            raise ValueError(f"break_aware: must be true or false, got {self.break_aware!r}")
+        _check("dt_s", self.dt_s, 0.0, 1.0)
+        for name in ("break_aware", "gap_lookahead"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}: must be true or false, got {getattr(self, name)!r}")
 
     def replace(self, **changes: float) -> SmcParams:
         """A copy with some fields changed (validated again)."""
@@ -225,7 +350,8 @@ class SlidingModeController:
     ``nominal`` is the controller's model (f_hat, b_hat, M, K branch rule). With ``use_observer``
     every :class:`ControlInput` must carry ``disturbance_n`` (d_hat [N] from
     :class:`pam_controller.observer.NonlinearDisturbanceObserver`); without it, ``disturbance_n``
-    is ignored. Stateless except for the held inflation/deflation direction.
+    is ignored. State: the held inflation/deflation direction and, with ``break_aware``, the
+    per-branch estimates, the modulator and (``dt_s`` > 0) the last sample's x, x'.
     """
 
     def __init__(self, params: SmcParams, nominal: NominalModel, n: int = 1,
@@ -234,6 +360,9 @@ class SlidingModeController:
             raise TypeError(f"params: expected SmcParams, got {type(params).__name__}")
         if not isinstance(nominal, NominalModel):
             raise TypeError(f"nominal: expected NominalModel, got {type(nominal).__name__}")
+        if params.gap_lookahead and not params.dt_s > 0.0:
+            raise ValueError("gap_lookahead: needs the sample time dt_s > 0 s (set from the "
+                             "controller period)")
         self.params = params
         self.nominal = nominal
         self.n = check_batch_size(n)
@@ -257,6 +386,9 @@ class SlidingModeController:
         self._branch_d_hat = np.zeros((2, self.n))  # last d_hat seen on each K branch [N]
         self._branch_seen = np.zeros((2, self.n), dtype=bool)
         self._modulator = np.zeros(self.n)  # sigma-delta accumulator in the gap [-]
+        self._gap_d = np.zeros((2, self.n))  # per-sample model error seen on each branch [N]
+        self._gap_seen = np.zeros((2, self.n), dtype=bool)
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None  # (x, x') of the last sample
 
     def _branch_disturbance(self, d_hat: np.ndarray, p_meas: np.ndarray, f_break: np.ndarray,
                             mass: np.ndarray) -> np.ndarray:
@@ -293,6 +425,54 @@ class SlidingModeController:
         gap_pressure = np.where(up, p_break + GAP_OFFSET_PA, p_break)
         return high, np.where(in_gap, np.broadcast_to(gap_pressure, p_cmd.shape), p_cmd)
 
+    def _sample_disturbance(self, x: np.ndarray, v: np.ndarray, p_meas: np.ndarray,
+                            fallback: np.ndarray) -> np.ndarray:
+        """(2, N) model error [N] per K branch for the look-ahead: ``w = M ((x'_k - x'_{k-1}) / T -
+        a_hat(x_{k-1}, x'_{k-1}, P))``, the last sample's mean acceleration against the model's
+        at its start (P = the measured pressure, held over the sample), attributed to P's branch
+        and kept until that branch is used again (the observer's raw per-sample w, eq. 30 with
+        a = infinity, measured against the start of the sample as the look-ahead predicts it);
+        ``fallback`` (the per-branch d_hat) for a branch not seen yet."""
+        rows = np.arange(self.n)
+        on = (self.nominal.branch(p_meas) == model.BRANCH_HIGH).astype(int)
+        if self._previous is not None:
+            x0, v0 = self._previous
+            start = self.nominal.acceleration(x0, v0, p_meas,
+                                              model.motion_direction(v0, self._direction))
+            w = np.asarray(self.nominal.mass_kg, dtype=float) * ((v - v0) / self.params.dt_s
+                                                                 - start)
+            self._gap_d[on, rows] = w
+            self._gap_seen[on, rows] = True
+        self._previous = (x.copy(), v.copy())
+        return np.where(self._gap_seen, self._gap_d, fallback)
+
+    def _lookahead(self, high: np.ndarray, p_cmd: np.ndarray, in_gap: np.ndarray, e: np.ndarray,
+                   de: np.ndarray, ad: np.ndarray, f: np.ndarray, b: np.ndarray,
+                   d_branch: np.ndarray, mass: np.ndarray, p_break: np.ndarray,
+                   demand: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where the model acceleration at the break jumps *up* (a_2 > a_1, ``d_branch`` per
+        branch) and the law's demand (mean of the branches') is within ``GAP_WINDOW`` jumps of
+        it, command the first move of :func:`gap_lookahead`: its alpha + xd'' inverted on its
+        branch (``p_break + (a - a_b) / b_hat``, kept on that side of the break, clamped);
+        elsewhere keep the law's (high, pressure). Returns (high, pressure, taken) with
+        ``taken`` = the look-ahead (or the law's in-gap rule) set the command."""
+        p = self.params
+        rows = np.arange(self.n)
+        a_break = f + b * p_break + d_branch / mass  # (2, N) model acceleration at p_break
+        a1, a2 = a_break[0], a_break[1]
+        jump = a2 - a1
+        dem = np.mean(demand, axis=0)
+        active = ((jump > 0.0) & (dem > a1 - GAP_WINDOW * jump) & (dem < a2 + GAP_WINDOW * jump))
+        go_high, alpha = gap_lookahead(e, de, a1 - ad, a2 - ad, p.dt_s, GAP_HORIZON_SAMPLES,
+                                       GAP_WEIGHT_S4)
+        hb = go_high.astype(int)
+        target = p_break + (alpha + ad - a_break[hb, rows]) / np.maximum(b[hb, rows], B_HAT_MIN)
+        p_gap = np.where(go_high, np.maximum(target, p_break + GAP_OFFSET_PA),
+                         np.minimum(target, p_break))
+        p_gap = np.clip(p_gap, p.min_pressure_pa, p.max_pressure_pa)
+        return (np.where(active, go_high, high), np.where(active, p_gap, p_cmd),
+                active | in_gap)
+
     def update(self, inp: ControlInput) -> ControlOutput:
         """One sample of eq. 20 (SMC) or eq. 31 (SMCBNDO)."""
         n, p = self.n, self.params
@@ -310,6 +490,7 @@ class SlidingModeController:
         else:
             d_hat = np.zeros(n)
 
+        x_meas, v_meas = x, v
         moving = np.abs(v) > p.direction_deadband_mps
         self._direction = model.motion_direction(np.where(moving, v, 0.0), self._direction)
 
@@ -341,10 +522,16 @@ class SlidingModeController:
         choice = self.nominal.resolve_branch(clamped[0], clamped[1], p_meas, s < 0.0)
         high = choice.branch == model.BRANCH_HIGH
         p_cmd = choice.pressure_pa
-        if p.break_aware:
+        in_gap = choice.in_gap
+        if p.break_aware and p.gap_lookahead and self.use_observer:
+            d_gap = self._sample_disturbance(x_meas, v_meas, p_meas, d_hat)
+            high, p_cmd, in_gap = self._lookahead(high, p_cmd, in_gap, e, de, ad, f, b, d_gap,
+                                                  mass, p_break,
+                                                  ad - p.lambda_per_s * de - k * s_sat)
+        elif p.break_aware:
             high, p_cmd = self._modulate(choice.in_gap, high, p_cmd, f + b * p_break + d_hat / mass,
                                          ad - p.lambda_per_s * de - k * s_sat, p_break)
-        p_unsat = np.where(choice.in_gap, p_cmd, np.where(high, pressure[1], pressure[0]))
+        p_unsat = np.where(in_gap, p_cmd, np.where(high, pressure[1], pressure[0]))
         if p.pressure_loop_gain:
             # The law's pressure is the muscle target; the valve gets the inner loop's command.
             p_cmd, _ = pressure_loop_command(p_cmd, p_meas, p.pressure_loop_gain,

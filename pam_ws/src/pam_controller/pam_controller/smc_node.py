@@ -179,6 +179,8 @@ _SMC_PARAMS = (
 #: (name, description) of the bool SmcParams fields exposed as parameters.
 _SMC_BOOL_PARAMS = (
     ("break_aware", "break-aware command at the K break (smc.py); false = the plain law"),
+    ("gap_lookahead", "with break_aware (smcbndo): look-ahead command in the K gap instead of "
+                      "the sigma-delta modulator (smc.py)"),
 )
 #: SmcParams / PidParams fields the node sets itself (from max_pressure_pa and period_s).
 NODE_MANAGED_FIELDS = ("min_pressure_pa", "max_pressure_pa", "dt_s")
@@ -346,7 +348,7 @@ class SmcNode(Node):
                 dt_s=self.period_s, max_pressure_pa=self.max_pressure_pa, **pid_values))
             return PidController(params, nominal, n=1)
         params = library(self, "smc", lambda: SmcParams(
-            max_pressure_pa=self.max_pressure_pa, **smc_values))
+            max_pressure_pa=self.max_pressure_pa, dt_s=self.period_s, **smc_values))
         return SlidingModeController(
             params, nominal, n=1,
             use_observer=self.controller_name == ControllerState.CONTROLLER_SMCBNDO)
@@ -376,9 +378,10 @@ class SmcNode(Node):
         except translate.RejectedInputError as exc:
             self._refuse(self._mon_pressure, "pressure", exc)
             return
-        self._mon_pressure.arrived(self._now_ns() * 1e-9)
+        now_ns = self._now_ns()
+        self._mon_pressure.arrived(now_ns * 1e-9)
         if self._pending is not None and self._pressure_matches(self._pending):
-            self._run_pending()
+            self._run_pending(now_ns)
 
     def _on_disturbance(self, msg: DisturbanceEstimate) -> None:
         try:
@@ -467,11 +470,11 @@ class SmcNode(Node):
         p = self._pressure
         return p is not None and p.stamp_ns >= sample.stamp_ns - self._pair_window_ns
 
-    def _run_pending(self) -> None:
+    def _run_pending(self, now_ns: int | None = None) -> None:
         self._pair_timer.cancel()
         sample, self._pending = self._pending, None
         if sample is not None:
-            self._step(sample)
+            self._step(sample, now_ns)
 
     def _on_pair_timeout(self) -> None:
         """The pressure of the pending Position did not come in time: run it with the latest."""
@@ -494,14 +497,16 @@ class SmcNode(Node):
         if self._pending is not None:  # its pressure never came: run it with the latest first
             self._run_pending()
         if self.pressure_wait_ns <= 0 or self._pressure_matches(sample):
-            self._step(sample)
+            self._step(sample, now_ns)
         else:
             self._pending = sample
             self._pair_timer.reset()
 
-    def _step(self, sample: translate.PositionSample) -> None:
-        """One control step on the accepted Position ``sample``."""
-        now_ns = self._now_ns()
+    def _step(self, sample: translate.PositionSample, now_ns: int | None = None) -> None:
+        """One control step on the accepted Position ``sample``; ``now_ns``: the callback's clock
+        reading if it has one (a clock read costs ~6 us of the latency budget)."""
+        if now_ns is None:
+            now_ns = self._now_ns()
         last = self._last_position
         if last is None or sample.stamp_ns - last.stamp_ns > self.stale_ns:
             self.velocity.reset()

@@ -10,7 +10,8 @@ batched row differs from the CLI's single-plant run by a few per cent (same seed
 Targets that are not met at 125 Hz are written as ``xfail(strict=True)`` with the target itself
 (they turn into failures once met, so the doc gets updated), next to a regression bound on what
 is achieved; TUNING_125HZ.md shows why (the K break: the acceleration jumps across p_break and an
-8 ms zero-order hold cannot average it finer).
+8 ms zero-order hold cannot average it finer; in ideal mode the look-ahead gap command meets the
+C2 and Monte Carlo targets, the hardware C2 stretch goal is still open).
 """
 
 import dataclasses
@@ -97,14 +98,14 @@ def test_ideal_sine_rms(ideal_sine, plant):
     assert ideal_sine[plant] <= 0.15e-3
 
 
-@pytest.mark.xfail(strict=True, reason="C2's sine crosses the K break into positions no pressure "
-                   "holds; at 125 Hz the branch switching leaves ~0.3 mm (TUNING_125HZ.md)")
 def test_ideal_sine_rms_c2_target(ideal_sine):
+    """C2's sine crosses the K break into positions no pressure holds (22-46 mm); the look-ahead
+    gap command (smc.gap_lookahead, TUNING_125HZ.md section 6) meets the target."""
     assert ideal_sine["C2"] <= 0.15e-3
 
 
 def test_ideal_sine_rms_c2_achieved(ideal_sine):
-    assert ideal_sine["C2"] <= 0.35e-3  # measured 0.29 mm (0.15 mm target not met)
+    assert ideal_sine["C2"] <= 0.145e-3  # measured 0.138 mm (sigma-delta modulator: 0.29 mm)
 
 
 def test_ideal_monte_carlo_none_diverges(ideal_monte_carlo):
@@ -112,14 +113,13 @@ def test_ideal_monte_carlo_none_diverges(ideal_monte_carlo):
     assert np.median(ideal_monte_carlo.values["rms_error_m"]) <= 0.06e-3
 
 
-@pytest.mark.xfail(strict=True, reason="32 of the 100 plants have a gap at the K break within "
-                   "the sine; holding them by branch switching at 8 ms costs up to 1.5 mm")
 def test_ideal_monte_carlo_p95_target(ideal_monte_carlo):
+    """32 of the 100 plants have a gap at the K break within the sine; met with the look-ahead."""
     assert np.quantile(ideal_monte_carlo.values["rms_error_m"], 0.95) <= 0.5e-3
 
 
 def test_ideal_monte_carlo_p95_achieved(ideal_monte_carlo):
-    assert np.quantile(ideal_monte_carlo.values["rms_error_m"], 0.95) <= 1.0e-3  # 0.87 mm
+    assert np.quantile(ideal_monte_carlo.values["rms_error_m"], 0.95) <= 0.35e-3  # 0.325 mm
 
 
 @pytest.mark.parametrize("plant", ["C1", "C3"])

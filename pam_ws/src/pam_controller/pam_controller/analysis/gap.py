@@ -12,8 +12,10 @@ zero-order hold every sample moves the velocity by at least ``m dt``, ``m = min(
 each sample the velocity error ramps by ``>= m dt``, so its RMS is at least ``m dt / (2 sqrt 3)``
 (:func:`velocity_ripple_bound`, rigorous). How much position error that leaves depends on the
 switching pattern the required duty ``-a_1 / (a_2 - a_1)`` forces; :func:`hold_ripple_lookahead`
-measures what an exhaustive H-step look-ahead with the *exact* plant model reaches (an achievable
-reference for any controller at that sample time, not a lower bound).
+measures what an exhaustive H-step look-ahead over the two break pressures with the *exact* plant
+model reaches (an achievable reference, not a lower bound; restricted to p_b and p_b + 1 Pa it
+cannot brake or push beyond the break, and it is far above :func:`periodic_hold_floor`, the
+symmetric period-2 cycle that :func:`pam_controller.smc.gap_lookahead` approaches).
 """
 
 from __future__ import annotations
@@ -60,6 +62,28 @@ def velocity_ripple_bound(c: PlantCoefficients, position_m: ArrayLike, dt_s: flo
     a1, a2 = break_accelerations(c, position_m, mass_kg)
     in_gap = (a1 < 0.0) & (a2 > 0.0)
     return np.where(in_gap, np.minimum(-a1, a2) * float(dt_s) / (2.0 * math.sqrt(3.0)), 0.0)
+
+
+#: RMS of e over the symmetric period-2 cycle e'' = +-A (one sample each), in units of A dt^2:
+#: ``sqrt(8/15) / 8`` (:func:`periodic_hold_floor`).
+PERIOD2_RMS_FACTOR = math.sqrt(8.0 / 15.0) / 8.0
+
+
+def periodic_hold_floor(c: PlantCoefficients, position_m: ArrayLike, dt_s: float,
+                        mass_kg: float = 1.0) -> np.ndarray:
+    """RMS position error [m] of the best periodic hold of x [m] inside the gap found: the
+    symmetric period-2 cycle, error acceleration ``+A`` on branch 2 and ``-A`` on branch 1 for one
+    sample each, ``A = max(-a_1, a_2)`` (the larger side must be matched on the other to keep the
+    mean velocity zero), so ``e`` runs between ``-A dt^2 / 8`` and ``+A dt^2 / 8`` and its RMS is
+    ``sqrt(8/15) / 8 * A dt^2`` (``PERIOD2_RMS_FACTOR``); 0 where x can be held statically.
+
+    Not a proven bound: a numerical search over every branch pattern of period 2 to 6 with the
+    accelerations optimised (each within its branch's half-line, zero mean) found nothing better
+    for C2 at 23-30 mm (docs/TUNING_125HZ.md section 6). The per-sample bound ``min(-a_1, a_2)^2
+    dt^4 / 720`` on the mean-square error is rigorous but ~3x lower."""
+    a1, a2 = break_accelerations(c, position_m, mass_kg)
+    in_gap = (a1 < 0.0) & (a2 > 0.0)
+    return np.where(in_gap, PERIOD2_RMS_FACTOR * np.maximum(-a1, a2) * float(dt_s) ** 2, 0.0)
 
 
 def hold_ripple_lookahead(c: PlantCoefficients, position_m: float, dt_s: float = 0.008,

@@ -76,7 +76,8 @@ def build(
     """
     if spec.kind == "pid":
         return PidController(spec.pid.replace(dt_s=dt_s), spec.nominal, n), None
-    controller = SlidingModeController(spec.smc, spec.nominal, n, use_observer=spec.uses_observer)
+    controller = SlidingModeController(spec.smc.replace(dt_s=dt_s), spec.nominal, n,
+                                       use_observer=spec.uses_observer)
     if not spec.uses_observer:
         return controller, None
     observer = NonlinearDisturbanceObserver(

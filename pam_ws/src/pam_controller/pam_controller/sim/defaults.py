@@ -159,7 +159,7 @@ def _number(value: Any, where: str, kind: type = float, none_ok: bool = False) -
 def _params(cls: type, data: Any, where: str) -> Any:
     fields = tuple(f.name for f in dataclasses.fields(cls))
     data = _mapping(data, where, fields)
-    if cls is PidParams and "dt_s" in data:
+    if "dt_s" in data:
         raise DefaultsError(f"{where}: dt_s is set from the controller rate, remove it")
     try:
         return cls(**dict(data))
