@@ -106,6 +106,8 @@ class Case:
             f"--rate {self.rate_hz:g}",
             "--ideal",
         ]
+        if self.rate_hz != PAPER_RATE_HZ:  # the paper's values, not the rate's tuned entry
+            words.append("--paper-values")
         if self.gamma != DEFAULT_GAMMA[self.scenario]:
             words.append(f"--gamma {self.gamma:g}")
         if self.gain != DEFAULT_GAIN[self.scenario]:

@@ -216,3 +216,22 @@ def test_simulation_delays_are_validated(tmp_path):
     data["simulation"]["disturbance_delay_ticks"] = 0.5
     with pytest.raises(defaults.DefaultsError, match="simulation.disturbance_delay_ticks"):
         defaults.defaults_from_mapping(data, "f.yaml")
+
+
+def test_paper_values_run_the_papers_tuning_at_125_hz(capsys):
+    """--paper-values: the ideal file's top level (section 6.1: lambda 150, Gamma 2 on the step)
+    at 125 Hz, where plain --ideal takes the rate's tuned entry (docs/TUNING_125HZ.md)."""
+    argv = ["--scenario", "step", "--plant", "C1", "--controller", "smc", "--rate", "125",
+            "--ideal", "--duration", "2", "--json"]
+    tuned, _ = _json(capsys, argv)
+    paper, _ = _json(capsys, [*argv, "--paper-values"])
+    assert paper["parameters"]["lambda_per_s"] == 150.0
+    assert paper["parameters"]["boundary_layer_mps"] == 2.0
+    assert paper["parameters"]["dt_s"] == 0.008
+    assert tuned["parameters"]["lambda_per_s"] != 150.0
+    assert not paper["paper_mode"]  # paper mode is the paper's values at the plant's 1 kHz
+
+
+def test_paper_values_need_ideal(capsys):
+    assert cli.main([*BASE, "--paper-values"]) == 2
+    assert "--paper-values" in capsys.readouterr().err

@@ -3,13 +3,15 @@
     scripts/simulate --scenario step|sine|exercise [--amplitude M]
                      --plant nominal|C1|C2|C3|FILE.yaml --controller smc|smcbndo|pid --rate HZ
                      [--lambda L] [--gamma G] [--eta E] [--f-star R] [--b-star R] [--d-max R]
-                     [--c1 C] [--c2 C] [--ideal | --command-delay S] [--duration S] [--seed N]
-                     [--monte-carlo N [--spread 0.2]] [--json]
+                     [--c1 C] [--c2 C] [--ideal [--paper-values] | --command-delay S]
+                     [--duration S] [--seed N] [--monte-carlo N [--spread 0.2]] [--json]
 
 ``--ideal``: exact state, no valve, no noise, true velocity; with ``--rate 1000`` and no overrides
 it is "paper mode" (section 6.1). Parameters left out come from ``config/sim_defaults_ideal.yaml``
 (``--ideal``: the paper's values per scenario; at ``--rate 125`` its ``rates: 125.0`` entry, the
-125 Hz tuning of docs/TUNING_125HZ.md) or ``config/sim_defaults_hardware.yaml`` (the shipped
+125 Hz tuning of docs/TUNING_125HZ.md; with ``--paper-values`` the paper's values at any rate,
+which is how ``scripts/reproduce_paper.py`` runs the paper's tuning at 500/250/125 Hz) or
+``config/sim_defaults_hardware.yaml`` (the shipped
 125 Hz defaults). ``--gamma`` is in the paper's unit, converted by
 ``pam_controller.smc.paper_boundary_layer_mps``. ``--monte-carlo N`` simulates N plants drawn
 uniformly within ``+-spread`` of the chosen plant (``perturbed_batch``, seeded by ``--seed``), the
@@ -131,6 +133,12 @@ def _parser() -> argparse.ArgumentParser:
         help="exact state, no valve, no noise, true velocity (paper mode at 1000 Hz)",
     )
     p.add_argument(
+        "--paper-values",
+        action="store_true",
+        help="with --ideal: the paper's section 6.1 values at any --rate, not that rate's tuned "
+        "entry (e.g. the paper's tuning at 125 Hz)",
+    )
+    p.add_argument(
         "--command-delay",
         type=float,
         metavar="S",
@@ -173,6 +181,9 @@ def _check_inputs(args: argparse.Namespace) -> None:
             f"--duration: must be >= {MIN_DURATION_S} s (the metrics use t >= 1 s and "
             f"the last 2 s), got {args.duration}"
         )
+    if args.paper_values and not args.ideal:
+        raise InputError("--paper-values: only with --ideal (the paper's values are the ideal "
+                         "defaults file's top level)")
     if args.command_delay is not None:
         if args.ideal:
             raise InputError("--command-delay: not with --ideal (ideal mode has no delay)")
@@ -245,7 +256,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     _check_inputs(args)
     try:
         sim_defaults = defaults.load_defaults(defaults.default_file(args.ideal))
-        sim_defaults = sim_defaults.at_rate(args.rate)  # the file's entry for --rate, if any
+        if not args.paper_values:
+            sim_defaults = sim_defaults.at_rate(args.rate)  # the file's entry for --rate, if any
     except defaults.DefaultsError as exc:
         raise InputError(f"defaults: {exc}") from None
     try:
@@ -261,7 +273,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     spec, overridden = _controller_spec(
         args, sim_defaults.controller_spec(args.controller, args.scenario)
     )
-    spec = dataclasses.replace(spec, pid=spec.pid.replace(dt_s=1.0 / args.rate))  # as simulate does
+    # The sample time as simulate sets it (sim.controllers.build), so the report shows it.
+    spec = dataclasses.replace(spec, pid=spec.pid.replace(dt_s=1.0 / args.rate),
+                               smc=spec.smc.replace(dt_s=1.0 / args.rate))
     if args.ideal:
         command_delay_s = 0.0
     elif args.command_delay is not None:
