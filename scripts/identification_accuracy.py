@@ -3,7 +3,7 @@
 
     python scripts/identification_accuracy.py [--plants 5] [--unstable 2] [--seed 2025]
         [--noise-seed 11] [--quick] [--coulomb-layer MPS] [--out-dir DIR] [--json FILE]
-        [--no-round-trip] [--round-trip-seeds 5] [--population 100]
+        [--no-round-trip] [--round-trip-seeds 5] [--population 100] [--retune]
 
 1. Plants: coefficients drawn uniformly within +-20 % of the nominal set (the paper's section
    6.1 rule, ``pam_model.coefficients.perturbed_batch``), one at a time from
@@ -24,6 +24,10 @@
    error depends on the loop gain b / b_hat; docs/IDENTIFICATION.md, "Round trip"); mean and
    spread over ``--round-trip-seeds`` sensor-noise seeds. ``--population N``: nominal vs true
    model on the first N stable draws (no identification), grouped by F1 / F1_nominal.
+   ``--retune``: also the lab's identify-then-tune workflow, each plant's fitted coefficients with
+   the SMCBNDO set tuned for them (``pam_controller.analysis.plant_tuning.tune_for_plant``, as
+   ``scripts/tune_for_plant.py FILE.yaml``: certified by the linearised loop on the fitted model
+   +- ``--retune-bounds``), beside the fixed-tuning comparison (same seeds).
 
 Targets: F0, F1 within 2 %; K01, K11, K02, K12 within 5 %; the break within 5 kPa; B0i, B1i, B0d,
 B1d within 25 %. Exit code 0 if every stable plant meets them, else 1 (the round trip is reported
@@ -73,16 +77,24 @@ def draw_plants(seed: int, n_stable: int, n_unstable: int):
     return stable, unstable, unstable[:n_unstable]
 
 
-def _tracking(plants: CoefficientBatch, models: CoefficientBatch, seeds) -> np.ndarray:
+def _tracking(plants: CoefficientBatch, models: CoefficientBatch, seeds,
+              params=None) -> np.ndarray:
     """RMS sine-tracking error [m], (len(seeds), N): SMCBNDO with ``models`` (one per plant) as its
     model on ``plants``, as ``scripts/simulate --scenario sine --controller smcbndo --rate 125``
     runs it in hardware mode (``config/sim_defaults_hardware.yaml``: EPV, sensors, command delay,
-    d_hat one tick old), once per sensor-noise seed."""
+    d_hat one tick old), once per sensor-noise seed. ``params``: one SmcParams per plant (one run
+    per plant) instead of the shipped set."""
     from pam_controller.nominal import NominalModel
     from pam_controller.sim import closed_loop, defaults, scenarios
 
     sim = defaults.load_defaults(defaults.HARDWARE_DEFAULTS).at_rate(125.0)
     spec = sim.controller_spec("smcbndo", "sine")
+    if params is not None:
+        from pam_controller.analysis.plant_tuning import simulated_sine_rms
+
+        return np.array([simulated_sine_rms([plants[i] for i in range(plants.size)],
+                                            [models[i] for i in range(models.size)], sim, spec,
+                                            list(params), seed=seed) for seed in seeds])
     reference = scenarios.make_scenario("sine", None, "nominal")
     nominal = NominalModel(coefficients=models, mass_kg=spec.nominal.mass_kg,
                            k_model=spec.nominal.k_model, tie_rule=spec.nominal.tie_rule)
@@ -106,14 +118,31 @@ def _with_nominal_f1(c: PlantCoefficients) -> PlantCoefficients:
     return dataclasses.replace(c, F1=NOMINAL.F1)
 
 
-def round_trip(plants, fitted, seeds) -> dict[str, np.ndarray]:
+def round_trip(plants, fitted, seeds, tuned=None) -> dict[str, np.ndarray]:
     """RMS sine-tracking error [m], (len(seeds), N) per model: the nominal, the fitted and the true
-    coefficients, and the true ones with the nominal F1 (the gain b = F1/M at x = 0)."""
+    coefficients, and the true ones with the nominal F1 (the gain b = F1/M at x = 0), all with the
+    shipped set; with ``tuned`` (one SmcParams per plant) also "fitted_tuned": the fitted
+    coefficients with their own tuning."""
     batch = CoefficientBatch.stack(plants)
     models = {"nominal": CoefficientBatch.repeat(NOMINAL, batch.size),
               "fitted": CoefficientBatch.stack(fitted), "true": batch,
               "true_nominal_f1": CoefficientBatch.stack([_with_nominal_f1(c) for c in plants])}
-    return {name: _tracking(batch, m, seeds) for name, m in models.items()}
+    out = {name: _tracking(batch, m, seeds) for name, m in models.items()}
+    if tuned is not None:
+        out["fitted_tuned"] = _tracking(batch, models["fitted"], seeds, tuned)
+    return out
+
+
+def tune_fitted(fitted, bounds) -> list:
+    """The plant-specific tuning of each fitted set (``plant_tuning.tune_for_plant``, uncertainty
+    ``bounds`` = relative F, K, B errors around the fitted set, 32 plants, seed 0)."""
+    from pam_controller.analysis import plant_tuning
+    from pam_controller.sim import defaults
+
+    sim = defaults.load_defaults(defaults.HARDWARE_DEFAULTS).at_rate(125.0)
+    spec = sim.controller_spec("smcbndo", "sine")
+    unc = plant_tuning.Uncertainty(*bounds)
+    return [plant_tuning.tune_for_plant(c, sim, spec, unc) for c in fitted]
 
 
 def population(seed: int, n: int) -> str:
@@ -178,6 +207,10 @@ def main() -> int:
                    help="sensor-noise seeds 0..N-1 of the round trip's simulations (mean, spread)")
     p.add_argument("--population", type=int, default=100, metavar="N",
                    help="also compare nominal and true models on the first N stable draws (0: no)")
+    p.add_argument("--retune", action="store_true",
+                   help="also: fitted coefficients with the SMCBNDO set tuned for them")
+    p.add_argument("--retune-bounds", nargs=3, type=float, default=(0.005, 0.01, 0.10),
+                   metavar=("F", "K", "B"), help="their uncertainty set (relative F, K, B)")
     args = p.parse_args()
 
     t0 = time.perf_counter()
@@ -231,7 +264,9 @@ def main() -> int:
     if not args.no_round_trip:
         n = len(stable_rows)
         seeds = list(range(args.round_trip_seeds))
-        arrays = round_trip([c for _, c, _ in stable], fitted[:n], seeds)
+        tunings = tune_fitted(fitted[:n], args.retune_bounds) if args.retune else None
+        arrays = round_trip([c for _, c, _ in stable], fitted[:n], seeds,
+                            None if tunings is None else [t.params for t in tunings])
         trip = {k: v.tolist() for k, v in arrays.items()}
         mean = {k: v.mean(axis=0) for k, v in arrays.items()}
         print(f"\nRound trip, SMCBNDO on the sine (hardware mode with the command delay, 125 Hz), "
@@ -247,6 +282,25 @@ def main() -> int:
             ok_trip = mean["fitted"][j] <= mean["nominal"][j] * 1.001
             print(f"| draw {r['draw']} | {c.F1 / NOMINAL.F1:.3f} | " + " | ".join(cells)
                   + f" | {'yes' if ok_trip else '**no**'} |")
+        if tunings is not None:
+            b = args.retune_bounds
+            print(f"\nIdentify-then-tune (uncertainty F {100 * b[0]:g} %, K {100 * b[1]:g} %, "
+                  f"B {100 * b[2]:g} % around the fitted set): fitted coefficients with their own "
+                  "SMCBNDO set against the nominal ones with the shipped set, RMS error [mm], "
+                  "same seeds:\n")
+            print("| plant | tuning (lambda, Gamma, L, lead) | rho / at x1.3 | shipped rho / at "
+                  "x1.3 | nominal + shipped | fitted + its tuning | <= nominal |")
+            print("|---|---|---|---|---|---|---|")
+            for j, (r, t) in enumerate(zip(stable_rows, tunings, strict=True)):
+                q = t.params
+                name = (f"{q.lambda_per_s:g}, {q.boundary_layer_mps:g}, {q.pressure_loop_gain:g}, "
+                        f"{1e3 * q.reference_lead_s:g} ms" if t.retuned else "shipped (kept)")
+                cells = [f"{1e3 * mean[k][j]:.3f} ({1e3 * arrays[k][:, j].min():.3f}-"
+                         f"{1e3 * arrays[k][:, j].max():.3f})" for k in ("nominal", "fitted_tuned")]
+                ok_t = mean["fitted_tuned"][j] <= mean["nominal"][j] * 1.001
+                print(f"| draw {r['draw']} | {name} | {t.radius:.3f} / {t.radius_margin:.3f} | "
+                      f"{t.shipped_radius:.3f} / {t.shipped_radius_margin:.3f} | "
+                      + " | ".join(cells) + f" | {'yes' if ok_t else '**no**'} |")
         if args.population:
             print("\nNominal vs true model, sine RMS error, seed 0:\n")
             print(population(args.seed, args.population))

@@ -58,6 +58,9 @@
 #   only pre-empt other work while they have a sample to process. Why: on a 2-core machine with
 #   other work, the scheduler otherwise delays a node by tens of ms now and then, longer than the
 #   24 ms the controller's watchdog tolerates (docs/BENCHMARKS.md, load test).
+#   PAM_CPU_LATENCY=auto|off|N (default auto: 0 where /dev/cpu_dma_latency is writable, i.e. root):
+#   for the run, a PM QoS request that idle CPUs wake within N us (0: they poll instead of
+#   halting; pam_graph/cpu_latency.py). On this VM a halted CPU made every DDS hop 3x slower.
 # Exit codes: 0 ok; 1 a node failed, did not stop cleanly, or the report failed; 2 bad usage;
 #   130 interrupted (the nodes are still stopped cleanly and the bag is closed).
 set -euo pipefail
@@ -224,6 +227,19 @@ case "$RT_REQUEST" in
     RT_PRIORITY="$RT_REQUEST" ;;
 esac
 unset PAM_RT_PRIORITY  # set per node by start_node (the recorder and the tools get none)
+# CPU wake-up latency (pam_graph/cpu_latency.py): while the graph runs, a PM QoS request keeps idle
+# CPUs polling instead of halting; a halted virtual CPU waits for its host to run it again.
+LATENCY_REQUEST="${PAM_CPU_LATENCY:-auto}"
+CPU_LATENCY_US=""  # the request held during the run (empty: none)
+case "$LATENCY_REQUEST" in
+  off) ;;
+  auto) if [[ -w /dev/cpu_dma_latency ]]; then CPU_LATENCY_US=0; else log "note: /dev/cpu_dma_latency not writable here: idle CPUs may halt between samples"; fi ;;
+  *)
+    [[ "$LATENCY_REQUEST" =~ ^[0-9]+$ ]] || { log "ERROR: PAM_CPU_LATENCY='$LATENCY_REQUEST': valid: auto, off, a whole number of us"; exit 2; }
+    [[ -w /dev/cpu_dma_latency ]] || { log "ERROR: PAM_CPU_LATENCY=$LATENCY_REQUEST: /dev/cpu_dma_latency is not writable here (needs root); use auto or off"; exit 2; }
+    CPU_LATENCY_US="$LATENCY_REQUEST" ;;
+esac
+LATENCY_PID=""
 if command -v ros2 > /dev/null 2>&1; then LAUNCHER="ros2 run"; else LAUNCHER="installed executables"; fi
 CLK_TCK="$(getconf CLK_TCK)"
 NAMESPACES=()
@@ -384,6 +400,14 @@ snapshot_cpu() {  # array name
   for i in "${!PIDS[@]}"; do out+=("$(cpu_ticks "${PIDS[$i]}")"); done
 }
 
+release_cpu_latency() {  # the PM QoS request ends with its holder
+  if [[ -n "$LATENCY_PID" ]]; then
+    kill -TERM "$LATENCY_PID" 2> /dev/null || true
+    wait "$LATENCY_PID" 2> /dev/null || true
+    LATENCY_PID=""
+  fi
+}
+
 stop_graph() {
   ((STOPPED == 0)) || return 0
   STOPPED=1
@@ -410,6 +434,7 @@ stop_graph() {
     if planned_kill "$i"; then log "${NAMES[$i]} was killed by the fault plan (exit ${CODES[$i]}): expected"; planned=$((planned + 1)); continue; fi
     [[ "${CODES[$i]}" == 0 ]] || bad+=("${NAMES[$i]}=${CODES[$i]}")
   done
+  release_cpu_latency
   if ((${#bad[@]})); then
     log "ERROR: nodes that did not exit with code 0: ${bad[*]} (logs in $LOG_DIR)"
     STATUS=1
@@ -428,6 +453,7 @@ on_signal() {
 on_exit() {
   local rc=$?
   stop_graph
+  release_cpu_latency  # also when no node was started
   exit "$rc"
 }
 trap on_signal INT TERM HUP
@@ -450,7 +476,7 @@ write_run_json() {  # phase
     local actuators="" a
     for a in "${ACTUATORS[@]}"; do actuators+="${actuators:+, }$(json_str "$a")"; done
     echo "  \"seed\": ${SEED:-null}, \"actuators\": [$actuators],"
-    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null}, \"rt_priority\": ${RT_PRIORITY:-null},"
+    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null}, \"rt_priority\": ${RT_PRIORITY:-null}, \"cpu_latency_us\": ${CPU_LATENCY_US:-null},"
     local params="" p
     for p in "${PARAMS[@]}"; do params+="${params:+, }$(json_str "$p")"; done
     echo "  \"defaults_file\": $(json_str "$PLAN_DEFAULTS_FILE"), \"extra_params\": [$params],"
@@ -516,6 +542,11 @@ log "run dir $RUN_DIR (node logs in $LOG_DIR)"
 log "ROS_DOMAIN_ID=$ROS_DOMAIN_ID, discovery LOCALHOST; look with: ROS_DOMAIN_ID=$ROS_DOMAIN_ID scripts/pam_topic list"
 log "$SCENARIO on $PLANT with $CONTROLLER for $DURATION s, actuators: ${ACTUATORS[*]} ($LAUNCHER, $PAM_EXECUTOR executor, $([[ -n "$RT_PRIORITY" ]] && echo "SCHED_FIFO $RT_PRIORITY (executor threads)" || echo "normal priority"))"
 T_START=$SECONDS
+if [[ -n "$CPU_LATENCY_US" ]]; then
+  python -m pam_graph.cpu_latency --max-latency-us "$CPU_LATENCY_US" 2>> "$LOG_DIR/cpu_latency.log" &
+  LATENCY_PID=$!
+  log "CPU wake-up latency held at $CPU_LATENCY_US us for the run (PAM_CPU_LATENCY; pam_graph/cpu_latency.py)"
+fi
 
 ns_list="$(join_by , "${NAMESPACES[@]}")"
 start_node / pam_controller recorder_node recorder "${OVR_recorder[@]}" \

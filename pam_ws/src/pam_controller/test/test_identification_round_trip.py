@@ -13,7 +13,13 @@ nominal ones too: draw 5's F1 is 16 % above nominal, so the nominal model undere
 b = (F1 - K1 x) / M (by 16 % at the sine's bottom, x = 0) and its feedback acts 16 % stronger, and
 this tuning's sine error falls with the loop gain (docs/IDENTIFICATION.md, "Round trip"). The
 tests check that mechanism (swapping the nominal F1 into the true set moves the error most of the
-way to the nominal's) and keep draw 5's target as a strict xfail.
+way to the nominal's) and keep draw 5's target, with the shipped tuning, as a strict xfail.
+
+The lab's identify-then-tune workflow is tested beside it: the fitted coefficients with the SMCBNDO
+set tuned for them (pam_controller.analysis.plant_tuning.tune_for_plant, certified by the
+linearised delayed loop on the fitted set within the demonstrated identification accuracy) against
+the nominal coefficients with the shipped set; it meets the target on both draws (draw 5 retuned
+and better than with the shipped set).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from pam_controller.analysis import plant_tuning
 from pam_controller.nominal import NominalModel
 from pam_controller.sim import closed_loop, defaults, scenarios
 from pam_model.coefficients import NOMINAL, CoefficientBatch, PlantCoefficients, perturbed_batch
@@ -40,10 +47,16 @@ def _draws(indices: tuple[int, ...]) -> list[PlantCoefficients]:
     return [sets[i] for i in indices]
 
 
-def _sine_rms_m(plants: list[PlantCoefficients], models: list[PlantCoefficients]) -> np.ndarray:
-    """RMS sine-tracking error [m] per plant, SMCBNDO with ``models[i]`` on ``plants[i]``."""
+def _sine_rms_m(plants: list[PlantCoefficients], models: list[PlantCoefficients],
+                tuned: bool = False) -> np.ndarray:
+    """RMS sine-tracking error [m] per plant, SMCBNDO with ``models[i]`` on ``plants[i]``; with
+    ``tuned`` each with the set ``plant_tuning.tune_for_plant(models[i])`` instead of the shipped
+    one."""
     sim = defaults.load_defaults(defaults.HARDWARE_DEFAULTS).at_rate(125.0)
     spec = sim.controller_spec("smcbndo", "sine")
+    if tuned:
+        params = [plant_tuning.tune_for_plant(m, sim, spec).params for m in models]
+        return plant_tuning.simulated_sine_rms(plants, models, sim, spec, params, seed=0)
     nominal = NominalModel(coefficients=CoefficientBatch.stack(models),
                            mass_kg=spec.nominal.mass_kg, k_model=spec.nominal.k_model,
                            tie_rule=spec.nominal.tie_rule)
@@ -59,7 +72,8 @@ def _sine_rms_m(plants: list[PlantCoefficients], models: list[PlantCoefficients]
 
 @pytest.fixture(scope="module")
 def trip(tmp_path_factory) -> dict[str, np.ndarray]:
-    """RMS error [m] per draw with the nominal, fitted, true and true-with-nominal-F1 models."""
+    """RMS error [m] per draw with the nominal, fitted, true and true-with-nominal-F1 models (the
+    shipped tuning), and the fitted ones with their own tuning ("fitted_tuned")."""
     plants = _draws(DRAWS)
     grid = np.linspace(150e3, 300e3, 1501)
     assert all(np.min(stiffness(grid, c)) > 0.0 for c in plants)  # the stable draws of the table
@@ -70,7 +84,9 @@ def trip(tmp_path_factory) -> dict[str, np.ndarray]:
     fitted = [fit_bag(b).coefficients for b in bags]
     models = {"nominal": [NOMINAL] * len(plants), "fitted": fitted, "true": plants,
               "true_nominal_f1": [dataclasses.replace(c, F1=NOMINAL.F1) for c in plants]}
-    return {name: _sine_rms_m(plants, m) for name, m in models.items()}
+    out = {name: _sine_rms_m(plants, m) for name, m in models.items()}
+    out["fitted_tuned"] = _sine_rms_m(plants, fitted, tuned=True)
+    return out
 
 
 def test_fitted_model_tracks_like_the_true_one(trip):
@@ -98,3 +114,10 @@ def test_the_nominal_f1_explains_the_difference(trip):
     assert trip["true"][1] > trip["nominal"][1] * 1.2
     gained = (trip["true"][1] - trip["true_nominal_f1"][1]) / (trip["true"][1] - trip["nominal"][1])
     assert gained >= 0.6
+
+
+def test_identify_then_tune_tracks_at_least_as_well_as_nominal(trip):
+    # The lab's workflow (module docstring), on both draws; with the shipped tuning draw 5 fails
+    # (the strict xfail above), with the tuning for its fitted set it passes.
+    assert np.all(trip["fitted_tuned"] <= trip["nominal"] * 1.001)
+    assert trip["fitted_tuned"][1] < trip["fitted"][1]  # draw 5: retuned, better than shipped

@@ -75,3 +75,13 @@ def test_receive_threads_get_the_priority(node, monkeypatch):
     finally:
         for tid in tids:
             os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+
+
+@pytest.mark.skipif(not _may_use_fifo(), reason="SCHED_FIFO not permitted here")
+def test_shutdown_drops_every_real_time_thread(node, monkeypatch):
+    monkeypatch.delenv(node_main.RT_RECEIVE_ENV, raising=False)
+    assert node_main.apply_realtime_receive(3) > 0
+    assert node_main.drop_realtime_priority() >= 1
+    for task in os.listdir("/proc/self/task"):
+        assert _policy(int(task)) == os.SCHED_OTHER
+    assert node_main.drop_realtime_priority() == 0

@@ -24,7 +24,9 @@ for half an hour. The threads put under SCHED_FIFO only ever block on events, ti
 semaphore or a socket between messages.
 
 Shutdown: SIGINT and SIGTERM end the spin loop at its next turn (rclpy's own signal handlers are
-off, so the context stays valid), and before the node is destroyed
+off, so the context stays valid); every thread goes back to the normal policy
+(:func:`drop_realtime_priority`: all nodes stop at once, and the middleware's teardown must not
+wait behind other nodes' real-time threads); and before the node is destroyed
 :func:`wait_for_delivery` waits up to 1 s until every reliable subscriber has acknowledged what the
 node published: a node stopped right after a publish no longer takes its last messages with it
 (seen: 1-2 messages per topic missing from the bag of a two-chain run, all from the last instants).
@@ -141,6 +143,23 @@ def apply_realtime_receive(priority: int | None) -> int:
     return len(tids)
 
 
+def drop_realtime_priority() -> int:
+    """Every thread of this process under a real-time policy back to SCHED_OTHER; returns how many.
+
+    Called first at shutdown: every node of a graph stops at once, and the middleware's teardown
+    (joining its threads, its normal-policy event thread) must not wait behind real-time threads
+    of other nodes doing the same. A receive thread left at SCHED_FIFO once held an LVDT node's
+    exit past run.sh's 10 s."""
+    dropped = 0
+    for task in os.listdir("/proc/self/task"):
+        tid = int(task)
+        with contextlib.suppress(OSError):
+            if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                dropped += 1
+    return dropped
+
+
 #: Longest wait at shutdown for the subscribers' acknowledgements [s] (:func:`wait_for_delivery`).
 DELIVERY_TIMEOUT_S = 1.0
 
@@ -218,6 +237,7 @@ def run_node(make_node: Callable[[], Node], args: Sequence[str] | None = None) -
         # whoever must stop a hung node sends SIGKILL (scripts/run.sh does after its timeout).
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        drop_realtime_priority()
         if node is not None:
             if rclpy.ok():
                 wait_for_delivery(node)
