@@ -54,6 +54,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN_SH = ROOT / "scripts" / "run.sh"
 STALL_PROBE = ROOT / "scripts" / "stall_probe.py"
 STALL_PROBE_PRIORITY = 50  # above the chain's SCHED_FIFO 10: nothing in the graph can hold it
+STALL_PROBE_THRESHOLD_MS = 6.0  # a 1 ms sleep woken this late: the machine was held
 SIMULATE = ROOT / "scripts" / "simulate"
 
 TARGETS = {
@@ -89,7 +90,8 @@ def stop_stress(procs: list[subprocess.Popen]) -> None:
 def start_stall_probe(out: Path) -> subprocess.Popen:
     """scripts/stall_probe.py until stopped, writing ``out``."""
     return subprocess.Popen([sys.executable, str(STALL_PROBE), "--out", str(out), "--priority",
-                             str(STALL_PROBE_PRIORITY)])
+                             str(STALL_PROBE_PRIORITY), "--period-ms", "1", "--threshold-ms",
+                             str(STALL_PROBE_THRESHOLD_MS)])
 
 
 def stop_stall_probe(proc: subprocess.Popen, out: Path) -> dict[str, Any] | None:
@@ -272,7 +274,8 @@ def table(results: dict[str, dict[str, Any]]) -> str:
         if sp is None:
             continue
         alone = sum(1 for g in sp["graph_gaps"] if not g["probe_stall_ms"])
-        lines.append(f"stall probe ({n}, {sp['policy']}): {sp['stalls']} stalls > 15 ms, "
+        lines.append(f"stall probe ({n}, {sp['policy']}): {sp['stalls']} stalls > "
+                     f"{STALL_PROBE_THRESHOLD_MS:g} ms, "
                      f"largest delay {_fmt(sp['largest_delay_ms'])} ms; graph gaps > 24 ms "
                      f"without a machine stall: {alone}")
         for g in sp["graph_gaps"]:
