@@ -4,7 +4,7 @@
 Usage: scripts/bench_graph.py [--duration 60] [--scenario sine] [--controller smcbndo] [--plant C1]
                               [--actuators thumb] [--executor events|single|both] [--seed 1]
                               [--nice N] [--rt auto|off|both] [--stress N] [--stall-probe]
-                              [--json] [--out FILE.json]
+                              [--sched-trace] [--chain-cpus LIST] [--json] [--out FILE.json]
 
 Per run (``--executor both``: one run with each executor, back to back, and their ratios;
 ``--rt both``: one run with the chain at real-time priority, ``PAM_RT_PRIORITY=auto`` of run.sh,
@@ -29,6 +29,17 @@ from before the graph starts to its end, the load test of issue 6, "the other co
 the probe's stalls that overlap it: a gap during which an outside probe with nothing above it was
 held as well, while the kernel accounted only a fraction of the CPUs' time, is the machine's (a
 paused virtual machine), not the graph's ("whole-machine stalls" in docs/BENCHMARKS.md).
+
+``--sched-trace``: the kernel's scheduler and interrupt events are recorded during each run
+(``scripts/sched_trace.py``, ftrace; needs root) and each graph gap > 24 ms is explained from them:
+per CPU what ran and how long it was idle, the wake-ups that waited > 2 ms for a CPU, when each
+node's threads last ran, and how much of the gap the hypervisor took (no virtual CPU executing,
+or a graph thread woken onto one that did not execute). "Largest gap net of the hypervisor" is
+then the largest gap less that share: the part the guest's scheduling and the graph account for.
+The trace files stay in ``$PAM_BENCH_DIR`` when that is set.
+
+``--chain-cpus LIST``: the chain nodes run on these CPUs only (``PAM_CHAIN_CPUS`` of run.sh,
+``taskset -c``), to compare against the default (any CPU).
 
 Targets (printed with PASS/MISS): period p99 in 8 +- 2 ms and no gap > 24 ms; latency p50 <= 1 ms
 and p99 <= 4 ms; zero messages lost; RMS <= 1.5 x the simulator's; graph CPU < 100 % of one core.
@@ -56,10 +67,13 @@ STALL_PROBE = ROOT / "scripts" / "stall_probe.py"
 STALL_PROBE_PRIORITY = 50  # above the chain's SCHED_FIFO 10: nothing in the graph can hold it
 STALL_PROBE_THRESHOLD_MS = 6.0  # a 1 ms sleep woken this late: the machine was held
 SIMULATE = ROOT / "scripts" / "simulate"
+sys.path.insert(0, str(ROOT / "scripts"))
+import sched_trace  # noqa: E402  (a script beside this one, not a package)
 
 TARGETS = {
     "period_p99_ms": (6.0, 10.0),
     "largest_gap_ms": (None, 24.0),
+    "largest_gap_net_ms": (None, 24.0),
     "latency_p50_ms": (None, 1.0),
     "latency_p99_ms": (None, 4.0),
     "messages_lost": (None, 0),
@@ -123,6 +137,23 @@ def explain_gaps(report: dict[str, Any], probe: dict[str, Any]) -> list[dict[str
     return out
 
 
+def explain_gaps_from_trace(report: dict[str, Any], trace_path: Path) -> list[dict[str, Any]]:
+    """Every graph gap > 24 ms explained from the scheduler trace (scripts/sched_trace.py)."""
+    trace = sched_trace.load(trace_path)
+    run_json = Path(report["bag"]).parent / "run.json"
+    if run_json.exists():
+        trace.names = sched_trace.node_names(json.loads(run_json.read_text(encoding="utf-8")))
+    out = []
+    for name, chain in report["actuators"].items():
+        for t0, t1 in chain["timing"].get("gaps_over_24ms_at_s", []):
+            found = sched_trace.explain(trace, t0, t1)
+            found["actuator"] = name
+            found["events_lost"] = trace.overrun
+            found["summary"] = sched_trace.summary_line(found)
+            out.append(found)
+    return out
+
+
 def run_graph(args: argparse.Namespace, executor: str, workdir: Path, rt: str = "auto",
               name: str | None = None) -> dict[str, Any]:
     """One scripts/run.sh --json run; its JSON plus the machine's CPU use during the scenario."""
@@ -135,6 +166,8 @@ def run_graph(args: argparse.Namespace, executor: str, workdir: Path, rt: str = 
     env = dict(os.environ, PAM_EXECUTOR=executor, PAM_RT_PRIORITY=rt, MPLBACKEND="Agg")
     if args.nice is not None:
         env["PAM_NODE_NICE"] = str(args.nice)
+    if args.chain_cpus:
+        env["PAM_CHAIN_CPUS"] = args.chain_cpus
     env.pop("ROS_DOMAIN_ID", None)  # run.sh claims a private domain
     print(f"[bench] {' '.join(cmd[1:])} (PAM_EXECUTOR={executor}, PAM_RT_PRIORITY={rt}, "
           f"{args.stress} stress processes)", file=sys.stderr, flush=True)
@@ -234,6 +267,7 @@ def table(results: dict[str, dict[str, Any]]) -> str:
         ("control period p50 [ms]", "period_p50_ms", None),
         ("control period p99 [ms]", "period_p99_ms", "8 +- 2"),
         ("largest gap [ms]", "largest_gap_ms", "<= 24"),
+        ("  net of the hypervisor", "largest_gap_net_ms", "<= 24"),
         ("latency p50 [ms]", "latency_p50_ms", "<= 1"),
         ("latency p99 [ms]", "latency_p99_ms", "<= 4"),
         ("messages lost", "messages_lost", "0"),
@@ -247,6 +281,8 @@ def table(results: dict[str, dict[str, Any]]) -> str:
     head = f"{'':26s}{'target':>9s}" + "".join(f"{n:>{width}s}" for n in names)
     lines = [head]
     for label, key, target in rows:
+        if key == "largest_gap_net_ms" and not any(key in results[n] for n in names):
+            continue  # only with --sched-trace
         cells = ""
         for n in names:
             v = results[n].get(key)
@@ -283,6 +319,10 @@ def table(results: dict[str, dict[str, Any]]) -> str:
             lines.append(f"  graph gap {_fmt(g['gap_ms'])} ms ({g['actuator']}): probe held "
                          f"{_fmt(g['probe_stall_ms'])} ms, CPU time accounted "
                          f"{'-' if frac is None else f'{100 * frac:.0f} %'}")
+    for n in names:
+        for g in (results[n].get("sched_trace") or {}).get("gaps", []):
+            lines.append(f"  sched trace, gap {_fmt(g['window_ms'])} ms ({g['actuator']}): "
+                         f"{g['summary']}")
     lines.append("CPU by node [% of one core]:")
     nodes = list(next(iter(results.values()))["cpu_percent_by_node"] or {})
     for node in nodes:
@@ -317,6 +357,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stall-probe", action="store_true",
                    help="run scripts/stall_probe.py beside each run and match the graph's gaps "
                         "with the machine's stalls")
+    p.add_argument("--sched-trace", action="store_true",
+                   help="record the kernel's scheduler events (ftrace, root) and explain each gap")
+    p.add_argument("--chain-cpus", metavar="LIST",
+                   help="run the chain nodes on these CPUs only (PAM_CHAIN_CPUS of run.sh)")
     p.add_argument("--json", action="store_true", help="print the JSON document instead")
     p.add_argument("--out", metavar="FILE", help="also write the JSON document here")
     args = p.parse_args(argv)
@@ -335,15 +379,29 @@ def main(argv: list[str] | None = None) -> int:
             stress = start_stress(args.stress)
             probe_out = workdir / f"stall_probe_{name}.json"
             probe = start_stall_probe(probe_out) if args.stall_probe else None
+            recorder = sched_trace.Recorder() if args.sched_trace else None
+            trace_out = workdir / f"sched_trace_{name}.txt"
             try:
+                if recorder is not None:
+                    recorder.start()
                 report = run_graph(args, executor, workdir, rt, name)
             except (RuntimeError, ValueError) as exc:
                 print(f"[bench] run failed: {exc}", file=sys.stderr)
                 return 1
             finally:
+                if recorder is not None:
+                    recorder.stop(trace_out)
                 stop_stress(stress)
                 found = stop_stall_probe(probe, probe_out) if probe is not None else None
             results[name] = figures(report, sim)
+            if recorder is not None:
+                gaps = explain_gaps_from_trace(report, trace_out)
+                results[name]["sched_trace"] = {"file": str(trace_out), "gaps": gaps}
+                # Net of the hypervisor: each gap > 24 ms counts with what the guest accounts
+                # for; without such gaps the largest gap counts as it is.
+                results[name]["largest_gap_net_ms"] = (
+                    max(g["hypervisor"]["net_ms"] for g in gaps) if gaps
+                    else results[name]["largest_gap_ms"])
             if found is not None:
                 results[name]["stall_probe"] = {
                     "policy": found["policy"], "stalls": len(found["stalls"]),
@@ -353,7 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     doc = {"command": " ".join(["scripts/bench_graph.py", *(argv or sys.argv[1:])]),
            "settings": {k: getattr(args, k) for k in ("duration", "scenario", "controller",
                                                       "plant", "actuators", "seed", "nice",
-                                                      "rt", "stress")},
+                                                      "rt", "stress", "chain_cpus")},
            "targets": {k: list(v) for k, v in TARGETS.items()}, "results": results}
     if set(results) == {"single", "events"}:
         a, b = results["single"], results["events"]

@@ -58,6 +58,8 @@
 #   only pre-empt other work while they have a sample to process. Why: on a 2-core machine with
 #   other work, the scheduler otherwise delays a node by tens of ms now and then, longer than the
 #   24 ms the controller's watchdog tolerates (docs/BENCHMARKS.md, load test).
+#   PAM_CHAIN_CPUS=LIST (default unset: any CPU) runs the chain nodes on these CPUs only (taskset
+#   -c LIST, e.g. 1); the recorder stays free. See docs/BENCHMARKS.md, "fourth session".
 #   PAM_CPU_LATENCY=auto|off|N (default auto: 0 where /dev/cpu_dma_latency is writable, i.e. root):
 #   for the run, a PM QoS request that idle CPUs wake within N us (0: they poll instead of
 #   halting; pam_graph/cpu_latency.py). On this VM a halted CPU made every DDS hop 3x slower.
@@ -227,6 +229,11 @@ case "$RT_REQUEST" in
     RT_PRIORITY="$RT_REQUEST" ;;
 esac
 unset PAM_RT_PRIORITY  # set per node by start_node (the recorder and the tools get none)
+CHAIN_CPUS="${PAM_CHAIN_CPUS:-}"
+if [[ -n "$CHAIN_CPUS" ]]; then
+  taskset -c "$CHAIN_CPUS" true 2> /dev/null \
+    || { log "ERROR: PAM_CHAIN_CPUS='$CHAIN_CPUS': not a CPU list this machine can run on (taskset -c; CPUs $(taskset -cp $$ | sed 's/.*: //'))"; exit 2; }
+fi
 # CPU wake-up latency (pam_graph/cpu_latency.py): while the graph runs, a PM QoS request keeps idle
 # CPUs polling instead of halting; a halted virtual CPU waits for its host to run it again.
 LATENCY_REQUEST="${PAM_CPU_LATENCY:-auto}"
@@ -311,6 +318,7 @@ start_node() {  # namespace pkg exe name [ros args...]
   local rt="off"
   [[ -z "$RT_PRIORITY" || "$exe" == recorder_node ]] || rt="$RT_PRIORITY"
   cmd=(env "PAM_RT_PRIORITY=$rt" "${cmd[@]}")
+  [[ -z "$CHAIN_CPUS" || "$exe" == recorder_node ]] || cmd=(taskset -c "$CHAIN_CPUS" "${cmd[@]}")
   # setsid: a session of its own, so that a Ctrl-C in the terminal reaches only this script, which
   # then stops the nodes in order (recorder last).
   setsid "${cmd[@]}" --ros-args -r "__ns:=$ns" --params-file "$(params_file "$exe")" "$@" \
@@ -476,7 +484,7 @@ write_run_json() {  # phase
     local actuators="" a
     for a in "${ACTUATORS[@]}"; do actuators+="${actuators:+, }$(json_str "$a")"; done
     echo "  \"seed\": ${SEED:-null}, \"actuators\": [$actuators],"
-    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null}, \"rt_priority\": ${RT_PRIORITY:-null}, \"cpu_latency_us\": ${CPU_LATENCY_US:-null},"
+    echo "  \"ros_domain_id\": $ROS_DOMAIN_ID, \"launcher\": $(json_str "$LAUNCHER"), \"executor\": $(json_str "$PAM_EXECUTOR"), \"nice\": ${PAM_NODE_NICE:-null}, \"rt_priority\": ${RT_PRIORITY:-null}, \"cpu_latency_us\": ${CPU_LATENCY_US:-null}, \"chain_cpus\": $([[ -n "$CHAIN_CPUS" ]] && json_str "$CHAIN_CPUS" || echo null),"
     local params="" p
     for p in "${PARAMS[@]}"; do params+="${params:+, }$(json_str "$p")"; done
     echo "  \"defaults_file\": $(json_str "$PLAN_DEFAULTS_FILE"), \"extra_params\": [$params],"

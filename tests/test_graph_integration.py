@@ -164,6 +164,9 @@ def test_match_stamps_tells_late_subscription_from_loss():
     recorded = np.delete(recorded, 4) + 500  # one lost in the middle; sub-us float rounding
     assert run_report.match_stamps(published, recorded)[:2] == (3, 1)
     assert run_report.match_stamps(published, recorded[:-2])[:2] == (3, 3)  # the tail lost too
+    # Published after the bag's last message (the recorder's own final /diagnostics): not lost.
+    until = int(published[8])  # p7, p8 lost; p9 published after the recorder stopped
+    assert run_report.match_stamps(published, recorded[:-2], recorded_until_ns=until)[:2] == (3, 2)
 
 
 def test_desired_position_is_the_reference_extrapolated_to_the_sample_time():

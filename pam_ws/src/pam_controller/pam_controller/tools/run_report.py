@@ -266,12 +266,16 @@ def published_counts(directory: Path) -> dict[str, list[dict[str, Any]]]:
 
 
 def match_stamps(published_ns: np.ndarray, recorded_ns: np.ndarray,
-                 tolerance_ns: int = STAMP_MATCH_TOLERANCE_NS) -> tuple[int, int, np.ndarray]:
+                 tolerance_ns: int = STAMP_MATCH_TOLERANCE_NS,
+                 recorded_until_ns: int | None = None) -> tuple[int, int, np.ndarray]:
     """One publisher's messages against a topic's recorded ones, by header stamp.
 
     Returns (before, lost, matched): how many it published before the first of its messages that
     the bag has (the recorder was not subscribed yet: not a loss), how many of the rest the bag
-    lacks (no recorded stamp within ``tolerance_ns``), and the bool mask of its messages found.
+    lacks (no recorded stamp within ``tolerance_ns``), and the bool mask of its messages found
+    (over the stamps sorted). Messages stamped after ``recorded_until_ns`` (the bag's last message:
+    the recorder had stopped; it stops last, so this is only its own final /diagnostics) are not
+    counted as lost.
     """
     p = np.sort(np.asarray(published_ns, dtype=np.int64))
     r = np.sort(np.asarray(recorded_ns, dtype=np.int64))
@@ -283,7 +287,10 @@ def match_stamps(published_ns: np.ndarray, recorded_ns: np.ndarray,
     if not matched.any():
         return int(p.size), 0, matched
     first = int(np.argmax(matched))
-    return first, int(np.count_nonzero(~matched[first:])), matched
+    missing = ~matched[first:]
+    if recorded_until_ns is not None:
+        missing &= p[first:] <= recorded_until_ns + tolerance_ns
+    return first, int(np.count_nonzero(missing)), matched
 
 
 def message_counts(bag: Path | str, published_dir: Path | None) -> dict[str, dict[str, Any]]:
@@ -301,6 +308,9 @@ def message_counts(bag: Path | str, published_dir: Path | None) -> dict[str, dic
     published = published_counts(Path(published_dir))
     stamped = [t for t in out if t in published and any(p["stamps_ns"].size for p in published[t])]
     recorded = read_topics(bag, stamped, ["header.stamp"]) if stamped else {}
+    # The recorder stops last: what is stamped after the bag's last message came after it stopped.
+    ends = [float(np.max(r["header.stamp"])) for r in recorded.values() if r["header.stamp"].size]
+    until_ns = round(max(ends) * 1e9) if ends else None
     for topic, entry in out.items():
         pubs = published.get(topic)
         if not pubs:
@@ -310,7 +320,8 @@ def message_counts(bag: Path | str, published_dir: Path | None) -> dict[str, dic
             rec_ns = np.round(recorded[topic]["header.stamp"] * 1e9).astype(np.int64)
             before = lost = 0
             for pub in pubs:
-                b, n_lost, _ = match_stamps(pub["stamps_ns"], rec_ns)
+                b, n_lost, _ = match_stamps(pub["stamps_ns"], rec_ns,
+                                            recorded_until_ns=until_ns)
                 before += b
                 lost += n_lost
             entry.update({"published_before_recording": before, "lost": lost})
