@@ -371,6 +371,11 @@ def main(argv: list[str] | None = None) -> int:
     executors = ["single", "events"] if args.executor == "both" else [args.executor]
     rts = ["off", "auto"] if args.rt == "both" else [args.rt]
     configs = [(e, r, e if len(rts) == 1 else f"{e}_rt_{r}") for e in executors for r in rts]
+    if args.sched_trace:
+        try:
+            sched_trace.check_available()
+        except sched_trace.TraceError as exc:
+            p.error(f"--sched-trace: {exc}")
     sim = simulate_rms(args)
     results: dict[str, dict[str, Any]] = {}
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
@@ -394,7 +399,7 @@ def main(argv: list[str] | None = None) -> int:
                 stop_stress(stress)
                 found = stop_stall_probe(probe, probe_out) if probe is not None else None
             results[name] = figures(report, sim)
-            if recorder is not None:
+            if recorder is not None and trace_out.exists():
                 gaps = explain_gaps_from_trace(report, trace_out)
                 results[name]["sched_trace"] = {"file": str(trace_out), "gaps": gaps}
                 # Net of the hypervisor: each gap > 24 ms counts with what the guest accounts

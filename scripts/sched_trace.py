@@ -130,6 +130,13 @@ def kernel_tick_s() -> float:
     return DEFAULT_TICK_S
 
 
+def check_available() -> None:
+    """Raise :class:`TraceError` unless tracefs is mounted (or mountable) and writable here."""
+    _ensure_tracefs()
+    if not os.access(TRACEFS / "tracing_on", os.W_OK):
+        raise TraceError(f"{TRACEFS}: not writable (scheduler traces need root)")
+
+
 class Recorder:
     """Scheduler events into the ring buffer from ``start()`` to ``stop(out)``."""
 
@@ -137,11 +144,13 @@ class Recorder:
         self.buffer_kb = int(buffer_mb) * 1024
         self._saved: dict[str, str] = {}
         self.offset_s = 0.0
+        self.started = False
 
     def start(self) -> None:
         _ensure_tracefs()
         for name in ("buffer_size_kb", "trace_clock", "saved_cmdlines_size"):
             self._saved[name] = (TRACEFS / name).read_text().strip()
+        self.started = True  # from here on stop() puts tracefs back
         _write("tracing_on", "0")
         for event in EVENTS:
             _write(f"events/{event}/enable", "0")
@@ -156,7 +165,11 @@ class Recorder:
         _write("tracing_on", "1")
 
     def stop(self, out: Path) -> int:
-        """Stop, write the trace to ``out``, give the buffer back; returns the number of lines."""
+        """Stop, write the trace to ``out``, give the buffer back; returns the number of lines
+        (0, writing nothing, if ``start`` did not get as far as recording)."""
+        if not self.started:
+            return 0
+        self.started = False
         _write("tracing_on", "0")
         offset = 0.5 * (self.offset_s + time.time() - time.monotonic())
         lines = 0
@@ -176,6 +189,7 @@ class Recorder:
             _write("trace_clock", clock.group(1) if clock else "local")
             _write("buffer_size_kb", re.sub(r"\D.*", "", self._saved.get("buffer_size_kb", "7"))
                    or "7")
+            _write("saved_cmdlines_size", self._saved.get("saved_cmdlines_size", "128"))
         return lines
 
 

@@ -202,3 +202,9 @@ def test_a_timer_run_late_on_an_idle_cpu_means_it_was_not_executing(tmp_path: Pa
     # Only one CPU in this trace: it stopped is the machine stopped.
     assert share["machine_stopped_ms"] == pytest.approx(27.5, abs=1e-3)
     assert share["net_ms"] == pytest.approx(33.0 - 27.5, abs=1e-3)
+
+
+def test_stopping_a_recorder_that_never_started_does_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "trace.txt"
+    assert st.Recorder(buffer_mb=1).stop(out) == 0
+    assert not out.exists()
