@@ -4,13 +4,15 @@
 Usage: scripts/sched_trace.py record --out TRACE.txt [--seconds S] [--buffer-mb N]
        scripts/sched_trace.py explain TRACE.txt --window T0 T1 [--run-json RUN.json] [--json]
 
-``record`` turns on the ``sched_switch``, ``sched_wakeup`` and ``sched_migrate_task`` events of
-tracefs (``/sys/kernel/tracing``, mounted if needed; needs root) with the ``mono`` trace clock and
-thread-group ids, waits ``--seconds`` or until SIGINT/SIGTERM, and writes the trace text with a
-first line ``# wall_minus_mono_s=<offset>`` so that wall-clock times (the bag's header stamps) map
-onto the trace's timestamps.  The events cost well under a microsecond each; a 60 s graph run
-gives some 10^6 of them, hence the large per-CPU buffer (default 256 MiB per CPU, given back at
-the end).
+``record`` turns on tracefs's scheduler events (``sched_switch``, ``sched_wakeup``,
+``sched_migrate_task``), the local timer and reschedule interrupts and the timers' starts and
+expiries (``hrtimer_start``, ``hrtimer_expire_entry``) (``/sys/kernel/tracing``, mounted if
+needed; needs root) with the ``mono`` trace clock and thread-group ids, waits ``--seconds`` or
+until SIGINT/SIGTERM, and writes the trace text under a header: ``# wall_minus_mono_s=<offset>``
+(wall-clock times, the bag's header stamps, map onto the trace's timestamps), ``# tick_s=``
+(1 / CONFIG_HZ) and ``# overrun=`` (events the ring buffer lost). The events cost well under a
+microsecond each; a 60 s graph run gives 1-2 million of them, hence the large per-CPU buffer
+(default 256 MiB per CPU, given back at the end).
 
 ``explain`` answers "what was this machine doing between T0 and T1" (wall-clock seconds, e.g. a
 gap in the controller's stamps from ``tools/run_report``'s ``gaps_over_24ms_at_s``):
